@@ -1,0 +1,24 @@
+"""raccoonsim: energy autonomy of solar-powered wire-traversing robots under tree canopies.
+
+Public API::
+
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", overrides=["policy.kind=stationary"])
+    result = raccoonsim.run(sc, out_dir="out/cc")
+    result.summary["energy_positive"]
+"""
+
+from ._version import __version__
+from .errors import ScenarioError
+from .scenario import Scenario, load_scenario
+
+
+def run(scenario, out_dir=None, progress=None, source=None):
+    """Simulate ``scenario``; write outputs to ``out_dir`` if given. Returns a RunResult."""
+    from pathlib import Path
+
+    from .engine import Engine
+
+    return Engine(scenario, source=source).run(Path(out_dir) if out_dir is not None else None, progress=progress)
+
+
+__all__ = ["__version__", "ScenarioError", "Scenario", "load_scenario", "run"]

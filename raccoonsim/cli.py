@@ -1,0 +1,183 @@
+"""Command line: ``raccoonsim run | check | validate``.
+
+Thin by design: each command parses, calls the public API, prints, and returns an exit code.
+``main(argv) -> int`` is the entry point the tests call; errors a user can cause become one
+line on stderr and exit code 2, with no traceback and no output directory.
+
+Exit codes: 0 ok; 1 ``check`` found a scenario that is not energy-positive; 2 bad input;
+130 interrupted (the days simulated so far are kept in ``DIR.partial/``).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from . import __version__
+from .errors import ScenarioError
+from .scenario import Scenario, load_scenario
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Energy autonomy of solar-powered wire-traversing robots under tree canopies.")
+
+SET_HELP = "Override a scenario key, e.g. --set battery.capacity_ah=4 (value parsed as YAML); repeatable."
+DAYS_HELP = "Override simulation.duration_days."
+
+
+def _console(stderr: bool = False) -> Console:
+    return Console(stderr=stderr, highlight=False, soft_wrap=True)
+
+
+def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool) -> dict[str, Any]:
+    from . import run as api_run
+
+    if not show_progress:
+        return api_run(sc, out_dir=out_dir, source=source).summary
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("days"), TimeElapsedColumn(), console=_console(stderr=True), transient=True) as bar:
+        n = int(-(-sc.simulation.duration_days // 1))
+        task = bar.add_task(sc.name, total=n)
+        return api_run(sc, out_dir=out_dir, source=source,
+                       progress=lambda done, total: bar.update(task, completed=done)).summary
+
+
+def summary_table(summary: dict[str, Any], title: str) -> Table:
+    t = Table(title=title, show_header=True, header_style="bold")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    rows = [
+        ("policy", summary["policy"]),
+        ("simulated days", f"{summary['sim_days']:.2f}"),
+        ("harvested", f"{summary['harvested_wh']:.2f} Wh"),
+        ("consumed (logic + motor)", f"{summary['consumed_wh']:.2f} Wh"),
+        ("  of which motor", f"{summary['motor_wh']:.2f} Wh"),
+        ("converter + charger losses", f"{summary['converter_loss_wh'] + summary['charger_loss_wh']:.2f} Wh"),
+        ("battery loss", f"{summary['battery_loss_wh']:.3f} Wh"),
+        ("change in stored energy", f"{summary['delta_stored_wh']:+.2f} Wh"),
+        ("energy balance error", f"{summary['energy_balance_error_wh']:.2e} Wh"),
+        ("distance travelled", f"{summary['distance_m']:.1f} m"),
+        ("SOC start / min / end", f"{summary['initial_soc']:.3f} / {summary['min_soc']:.3f} / {summary['final_soc']:.3f}"),
+        ("min battery voltage", f"{summary['min_voltage_v']:.2f} V"),
+        ("brownouts", str(summary["brownouts"])),
+        ("energy-positive", "yes" if summary["energy_positive"] else "NO"),
+        ("wall time", f"{summary['wall_s']:.2f} s"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    return t
+
+
+@app.command()
+def run(
+    scenario: Path = typer.Argument(..., help="Scenario YAML file."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output directory (default: out/<scenario file stem>)."),
+    days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary table."),
+) -> int:
+    """Simulate a scenario; write timeseries.parquet, events.parquet and summary.json."""
+    sc = load_scenario(scenario, set_, days=days)
+    out_dir = out if out is not None else Path("out") / scenario.stem
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(str(out_dir), None, "--out exists and is not a directory")
+    partial = out_dir.with_name(out_dir.name + ".partial")
+    if partial.exists():
+        shutil.rmtree(partial)
+    try:
+        summary = _run_one(sc, str(scenario), partial, show_progress=not quiet)
+    except KeyboardInterrupt:
+        _console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/")
+        return 130
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    partial.rename(out_dir)
+    if not quiet:
+        _console().print(summary_table(summary, f"{sc.name}  ({scenario})"))
+    _console().print(f"wrote {out_dir}/timeseries.parquet, events.parquet, summary.json")
+    return 0
+
+
+@app.command()
+def check(
+    scenarios: list[Path] = typer.Argument(..., help="Scenario YAML files."),
+    min_soc: float = typer.Option(0.0, "--min-soc", min=0.0, max=1.0,
+                                  help="A run passes only if its SOC stays above this throughout."),
+    days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+) -> int:
+    """Run each scenario; exit 0 if every one stays energy-positive, 1 if any does not."""
+    loaded = [(p, load_scenario(p, set_, days=days)) for p in scenarios]  # all validated before any runs
+    table = Table(title="raccoonsim check", header_style="bold")
+    for col in ("scenario", "policy", "days", "min SOC", "min V", "brownouts", "net Wh", "result"):
+        table.add_column(col, justify="right" if col not in ("scenario", "policy", "result") else "left")
+    failed = 0
+    for path, sc in loaded:
+        s = _run_one(sc, str(path), None, show_progress=sys.stderr.isatty())
+        ok = bool(s["energy_positive"] and s["min_soc"] > min_soc)
+        failed += not ok
+        table.add_row(str(path), s["policy"], f"{s['sim_days']:.1f}", f"{s['min_soc']:.3f}",
+                      f"{s['min_voltage_v']:.2f}", str(s["brownouts"]), f"{s['delta_stored_wh']:+.2f}",
+                      "pass" if ok else "FAIL")
+    _console().print(table)
+    _console().print(f"{len(loaded) - failed} passed, {failed} failed (min SOC > {min_soc:g}, no brownout)")
+    return 1 if failed else 0
+
+
+@app.command()
+def validate(
+    scenarios: list[Path] = typer.Argument(..., help="Scenario YAML files."),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+) -> int:
+    """Check scenario files against the schema only; nothing is simulated."""
+    bad = 0
+    for path in scenarios:
+        try:
+            sc = load_scenario(path, set_)
+        except ScenarioError as exc:
+            _console(stderr=True).print(f"error: {exc.one_line()}", markup=False)
+            bad += 1
+            continue
+        _console().print(f"ok: {path} ({sc.name})", markup=False)
+    return 2 if bad else 0
+
+
+@app.callback(invoke_without_command=True)
+def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")) -> None:
+    if version:
+        typer.echo(f"raccoonsim {__version__}")
+        raise typer.Exit(0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI on ``argv``; return the exit code (never raises for user errors)."""
+    cmd = typer.main.get_command(app)
+    try:
+        rv = cmd.main(args=list(sys.argv[1:] if argv is None else argv), prog_name="raccoonsim",
+                      standalone_mode=False)
+    except ScenarioError as exc:
+        _console(stderr=True).print(f"error: {exc.one_line()}", markup=False)
+        return 2
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except (typer.Abort, KeyboardInterrupt):
+        return 130
+    except Exception as exc:  # usage errors (bad option, missing argument): click's or typer's own
+        if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
+            raise
+        msg = exc.format_message()
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        _console(stderr=True).print(f"error: {' '.join(msg.split())}{hint}", markup=False)
+        return int(exc.exit_code)
+    return int(rv or 0)
+
+
+def entry() -> None:  # console script
+    sys.exit(main())

@@ -1,0 +1,438 @@
+"""The engine: the only module that knows SimPy.
+
+Processes
+    controller  drives the policy generator: Measure -> a reading, Move -> the motion,
+                Wait -> a timeout. On a brownout the policy is dropped; when the pack has
+                recovered above ``battery.restart_soc`` the robot reboots and a fresh policy
+                starts from its initial conditions, as the firmware would.
+    motion      a move at cruise speed: sets the bus's motion, waits the travel time.
+    days        wakes at each day boundary so the bus closes the day (a row group).
+
+Power bus (:class:`PowerBus`)
+    Decisions are events; the energy between them is integrated lazily on the environment
+    grid: ``advance(t)`` walks the grid intervals up to ``t``, splitting an interval where
+    an event falls inside it. Per piece: available MPP power where the robot is (the
+    day's field, interpolated in position), MPPT tracking and charger efficiency, loads
+    through their converters, and one battery step. A charge the pack refuses (CC/CV/full)
+    curtails the harvest; a discharge it cannot meet (v_min, SOC 0) is a brownout that sheds
+    every load. The MPPT's settling (50 ms) is left out of the energy integral (it is under
+    one part in 10^4 of a minute) but a reading taken before it has settled sees it.
+
+Energy accounting (whole run, Wh):
+    harvested = consumed + charger loss + converter losses + battery loss + delta stored
+where harvested is panel power drawn by the MPPT, consumed the loads at their rails.
+The residual is reported as ``energy_balance_error_wh``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import simpy
+
+from . import battery as bat
+from . import canopy as canopy_mod
+from . import converters as conv
+from . import motor as mot
+from . import mppt as mppt_mod
+from . import sts
+from .field import DayField, PowerField
+from .output import RunWriter, provenance
+from .scenario import Scenario
+
+EPS_S = 1e-9
+
+
+@dataclass
+class Ledger:
+    """Energy totals over the run, in joules."""
+
+    available_j: float = 0.0
+    harvested_j: float = 0.0
+    charger_loss_j: float = 0.0
+    logic_j: float = 0.0
+    motor_j: float = 0.0
+    converter_loss_j: float = 0.0
+    battery_loss_j: float = 0.0
+    battery_in_j: float = 0.0  # terminal energy, positive charges
+    curtailed_j: float = 0.0
+
+
+@dataclass
+class _Motion:
+    t0_s: float
+    x0_m: float
+    velocity_m_s: float  # signed
+    t1_s: float
+    motor_w: float
+
+
+@dataclass
+class _Row:
+    """Accumulators for the grid interval being integrated."""
+
+    e_pv: float = 0.0
+    e_harv: float = 0.0
+    e_load: float = 0.0
+    e_motor: float = 0.0
+    e_batt: float = 0.0
+    v_min: float = math.inf
+
+
+class PowerBus:
+    def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None]):
+        self.sc = sc
+        self.field = pfield
+        self.on_day = on_day
+        self.step_s = sc.simulation.step_s
+        self.spd = pfield.steps_per_day
+        self.end_s = sc.simulation.duration_days * 86400.0
+        self.n_total = int(round(self.end_s / self.step_s))
+        self.bp = bat.BatteryParams.from_scenario(sc.battery)
+        self.mp = mppt_mod.MpptParams.from_scenario(sc.mppt)
+        self.boost, self.buck = conv.from_scenario(sc.converters)
+        self.logic_w = sc.loads.logic_w
+        self.soc = sc.battery.initial_soc
+        self.soc0 = self.soc
+        self.voltage_v = float(bat.ocv_v(self.soc, self.bp))
+        self.alive = True
+        self.t_s = 0.0
+        self.position_m = sc.robot.start_m
+        self.motion: _Motion | None = None
+        self.state_label = sts.State.STARTUP.value
+        self.ledger = Ledger()
+        self.min_soc = self.soc
+        self.min_voltage_v = self.voltage_v
+        self.brownouts = 0
+        self.brownout_s = 0.0
+        self.distance_m = 0.0
+        self.moving_s = 0.0
+        self.events: list[dict[str, Any]] = []
+        self.settle_from_w = 0.0
+        self.settle_t_s = -math.inf
+        self._day: DayField | None = None
+        self._cols: dict[str, np.ndarray] = {}
+        self._row = _Row()
+        self.last_pv_w = 0.0
+
+    # ---- the day's field and columns ------------------------------------------------
+    def _load_day(self, day: int) -> None:
+        self._day = self.field.day(day)
+        n = self._day.n_steps
+        self._cols = {name: np.zeros(n) for name in (
+            "t_s", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",
+            "battery_power_w", "battery_voltage_v", "soc")}
+        self._cols["state"] = np.empty(n, dtype=object)
+        self._cols["alive"] = np.zeros(n, dtype=bool)
+
+    def _row_field(self, k: int) -> np.ndarray:
+        day = k // self.spd
+        if self._day is None or self._day.day != day:
+            self._load_day(day)
+        return self._day.pv_mpp_w[k - day * self.spd]
+
+    def _finish_row(self, k: int) -> None:
+        day = self._day
+        j = k - day.day * self.spd
+        r, dt, c = self._row, self.step_s, self._cols
+        c["t_s"][j] = k * dt
+        c["position_m"][j] = self.position_at(self.t_s)
+        c["pv_power_w"][j] = r.e_pv / dt
+        c["harvested_power_w"][j] = r.e_harv / dt
+        c["load_power_w"][j] = r.e_load / dt
+        c["motor_power_w"][j] = r.e_motor / dt
+        c["battery_power_w"][j] = r.e_batt / dt
+        c["battery_voltage_v"][j] = r.v_min if math.isfinite(r.v_min) else self.voltage_v
+        c["soc"][j] = self.soc
+        c["state"][j] = self.state_label
+        c["alive"][j] = self.alive
+        self._row = _Row()
+        if j == day.n_steps - 1:
+            c["time"] = day.times
+            events, self.events = self.events, []
+            self.on_day(day.day, c, events)
+
+    # ---- motion -------------------------------------------------------------------------
+    def position_at(self, t_s: float) -> float:
+        m = self.motion
+        if m is None:
+            return self.position_m
+        return m.x0_m + m.velocity_m_s * (min(max(t_s, m.t0_s), m.t1_s) - m.t0_s)
+
+    def start_motion(self, target_m: float, motor_w: float, speed_m_s: float) -> float:
+        """Begin a move now; returns its duration (0 if already there or dead)."""
+        dx = target_m - self.position_m
+        if abs(dx) < 1e-12 or not self.alive:
+            return 0.0
+        dur = abs(dx) / speed_m_s
+        self.settle_from_w = self.tracked_w(self.t_s)
+        self.motion = _Motion(self.t_s, self.position_m, math.copysign(speed_m_s, dx), self.t_s + dur, motor_w)
+        return dur
+
+    def _stop_motion(self, t_s: float) -> None:
+        m = self.motion
+        if m is None:
+            return
+        x = self.position_at(t_s)
+        self.distance_m += abs(x - m.x0_m)
+        self.moving_s += min(t_s, m.t1_s) - m.t0_s
+        self.position_m = x
+        self.motion = None
+        self.settle_t_s = t_s
+
+    def finish_motion(self) -> float:
+        m = self.motion
+        if m is not None:
+            self.advance(m.t1_s)
+            self._stop_motion(m.t1_s)
+        return self.position_m
+
+    # ---- readings -------------------------------------------------------------------------
+    def tracked_w(self, t_s: float) -> float:
+        """Settled MPPT panel power at the robot's position at time ``t_s``."""
+        k = min(int(t_s / self.step_s + EPS_S), self.n_total - 1)
+        row = self._row_field(k)
+        pv = float(np.interp(self.position_at(t_s), self.field.positions_m, row))
+        return self.mp.tracking_efficiency * pv
+
+    def measure(self, t_s: float) -> float:
+        """The panel power a sensor reads now, unsettled if the MPPT has not caught up."""
+        settled = self.tracked_w(t_s)
+        return float(mppt_mod.unsettled_power_w(self.settle_from_w, settled, t_s - self.settle_t_s,
+                                                self.mp.settling_s))
+
+    # ---- integration -------------------------------------------------------------------
+    def advance(self, t_end_s: float) -> None:
+        """Integrate every energy flow from the bus's time up to ``t_end_s``."""
+        t_end_s = min(t_end_s, self.end_s)
+        step = self.step_s
+        positions = self.field.positions_m
+        bp, mp = self.bp, self.mp
+        eta_ch, eta_boost, eta_buck = mp.charger_efficiency, self.boost.efficiency, self.buck.efficiency
+        led = self.ledger
+        while self.t_s < t_end_s - EPS_S:
+            t0 = self.t_s
+            k = int(t0 / step + EPS_S)
+            row_end = (k + 1) * step
+            t1 = min(t_end_s, row_end)
+            m = self.motion
+            if m is not None and t0 < m.t1_s - EPS_S < t1:
+                t1 = m.t1_s  # split the interval where the move ends
+            dt = t1 - t0
+            x_mid = self.position_at(0.5 * (t0 + t1))
+            available = float(np.interp(x_mid, positions, self._row_field(k)))
+            moving = m is not None and t0 < m.t1_s - EPS_S
+            logic_out = self.logic_w if self.alive else 0.0
+            motor_out = m.motor_w if (moving and self.alive) else 0.0
+            load_in = logic_out / eta_buck + motor_out / eta_boost
+            panel = mp.tracking_efficiency * available
+            res = bat.step(self.soc, panel * eta_ch - load_in, dt, bp)
+            if not res.feasible:  # brownout: every load is shed from this piece on
+                self.alive = False
+                self.brownouts += 1
+                self.state_label = "brownout"
+                self._stop_motion(t0)
+                self.events.append(_event_row(t0, "brownout", self))
+                logic_out = motor_out = load_in = 0.0
+                res = bat.step(self.soc, panel * eta_ch, dt, bp)
+            if res.limited:  # the pack refuses part of the charge: the MPPT backs off
+                new_panel = max(0.0, (res.power_w + load_in) / eta_ch)
+                led.curtailed_j += (panel - new_panel) * dt
+                panel = new_panel
+            self.soc = res.soc
+            self.voltage_v = res.voltage_v
+            if not self.alive:
+                self.brownout_s += dt
+            # ledger
+            led.available_j += available * dt
+            led.harvested_j += panel * dt
+            led.charger_loss_j += panel * (1.0 - eta_ch) * dt
+            led.logic_j += logic_out * dt
+            led.motor_j += motor_out * dt
+            led.converter_loss_j += (logic_out * (1.0 / eta_buck - 1.0) + motor_out * (1.0 / eta_boost - 1.0)) * dt
+            led.battery_loss_j += res.loss_w * dt
+            led.battery_in_j += res.power_w * dt
+            r = self._row
+            r.e_pv += available * dt
+            r.e_harv += panel * dt
+            r.e_load += logic_out * dt
+            r.e_motor += motor_out * dt
+            r.e_batt += res.power_w * dt
+            if res.voltage_v < r.v_min:
+                r.v_min = res.voltage_v
+            if self.soc < self.min_soc:
+                self.min_soc = self.soc
+            if res.voltage_v < self.min_voltage_v:
+                self.min_voltage_v = res.voltage_v
+            self.t_s = t1
+            if m is not None and t1 >= m.t1_s - EPS_S:
+                self._stop_motion(m.t1_s)
+            if not self.alive and self.soc >= bp.restart_soc:
+                self.alive = True
+                self.state_label = "restart"
+                self.events.append(_event_row(t1, "restart", self))
+            if t1 >= row_end - EPS_S:
+                self._finish_row(k)
+
+
+def _event_row(t_s: float, decision: str, bus: PowerBus, d: sts.Decision | None = None) -> dict[str, Any]:
+    if d is not None:
+        row = d.as_row()
+    else:
+        row = {"decision": decision, "state": bus.state_label, "position_m": bus.position_m,
+               "measured_w": math.nan, "g_best_w": math.nan, "x_best_m": math.nan, "step_m": math.nan,
+               "inertia": math.nan}
+    row["t_s"] = t_s
+    return row
+
+
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    out_dir: Path | None
+    bus: PowerBus = field(repr=False)
+
+
+class Engine:
+    """Wires the scenario's components into SimPy processes and runs them."""
+
+    def __init__(self, sc: Scenario, source: str | None = None):
+        self.sc = sc
+        self.source = source
+        root = np.random.SeedSequence(sc.seed)
+        # one child per component, in a fixed order: adding one never changes the others
+        self.seeds = dict(zip(("canopy", "weather", "sensors", "policy"), root.spawn(4)))
+        self.field = PowerField(sc, np.random.default_rng(self.seeds["canopy"]))
+        slope = canopy_mod.wire_slope_rad(sc.wire)
+        self.motor = mot.MotorParams.from_scenario(sc.robot, slope)
+
+    def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None) -> RunResult:
+        sc = self.sc
+        wall0 = _time.perf_counter()
+        meta = provenance(sc.to_dict(), self.source)
+        writer = RunWriter(out_dir, sc.site.timezone, meta) if out_dir is not None else None
+        n_days = self.field.n_days()
+
+        def on_day(day: int, cols: dict, events: list) -> None:
+            if writer is not None:
+                for ev in events:
+                    ev["time"] = self.field.start + _td(ev["t_s"])
+                writer.write_day(cols, events)
+            if progress is not None:
+                progress(day + 1, n_days)
+
+        bus = PowerBus(sc, self.field, on_day)
+        env = simpy.Environment()
+        env.process(self._controller(env, bus))
+        env.process(self._days(env, bus))
+        complete = False
+        try:
+            env.run(until=bus.end_s)
+            bus.advance(bus.end_s)
+            complete = True
+        finally:
+            summary = self._summary(bus, _time.perf_counter() - wall0, complete)
+            if writer is not None:
+                writer.close(summary)
+        return RunResult(summary, out_dir, bus)
+
+    # ---- processes ---------------------------------------------------------------------
+    def _days(self, env: simpy.Environment, bus: PowerBus):
+        while True:
+            yield env.timeout(86400.0 - (env.now % 86400.0))
+            bus.advance(env.now)
+
+    def _motion(self, env: simpy.Environment, bus: PowerBus, target_m: float):
+        direction = 1.0 if target_m > bus.position_m else -1.0
+        motor_w = float(mot.motor_electrical_power_w(direction, self.motor))
+        dur = bus.start_motion(target_m, motor_w, self.motor.speed_m_s)
+        if dur > 0:
+            yield env.timeout(dur)
+            bus.finish_motion()
+        return bus.position_m
+
+    def _controller(self, env: simpy.Environment, bus: PowerBus):
+        sc = self.sc
+        while True:
+            policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m)
+            gen = policy.run()
+            result: Any = None
+            while bus.alive:
+                bus.advance(env.now)
+                if not bus.alive:
+                    break
+                bus.state_label = policy.state.value
+                cmd = gen.send(result)
+                for d in policy.events:  # decisions taken before this command, stamped now
+                    bus.events.append(_event_row(env.now, d.decision, bus, d))
+                policy.events.clear()
+                bus.state_label = policy.state.value
+                if isinstance(cmd, sts.Measure):
+                    result = bus.measure(env.now)
+                elif isinstance(cmd, sts.Move):
+                    result = yield env.process(self._motion(env, bus, cmd.target_m))
+                elif isinstance(cmd, sts.Wait):
+                    if cmd.duration_s > 0:
+                        yield env.timeout(cmd.duration_s)
+                    result = None
+                else:  # pragma: no cover - a policy bug, not user input
+                    raise TypeError(f"unknown command {cmd!r}")
+            gen.close()
+            # dead: poll until the pack has recovered, then reboot with a fresh policy
+            while not bus.alive:
+                yield env.timeout(sc.policy.check_period_s)
+                bus.advance(env.now)
+
+    # ---- summary -----------------------------------------------------------------------
+    def _summary(self, bus: PowerBus, wall_s: float, complete: bool) -> dict[str, Any]:
+        led = bus.ledger
+        wh = 1.0 / 3600.0
+        stored0 = float(bat.stored_energy_wh(bus.soc0, bus.bp))
+        stored1 = float(bat.stored_energy_wh(bus.soc, bus.bp))
+        harvested = led.harvested_j * wh
+        consumed = (led.logic_j + led.motor_j) * wh
+        losses = (led.charger_loss_j + led.converter_loss_j + led.battery_loss_j) * wh
+        delta = stored1 - stored0
+        err = harvested - (consumed + losses + delta)
+        energy_positive = bool(bus.brownouts == 0 and bus.min_soc > 0.0 and bus.min_voltage_v > bus.bp.v_min)
+        return {
+            "name": self.sc.name,
+            "policy": self.sc.policy.kind,
+            "complete": complete,
+            "sim_days": bus.t_s / 86400.0,
+            "wall_s": wall_s,
+            "available_wh": led.available_j * wh,
+            "harvested_wh": harvested,
+            "curtailed_wh": led.curtailed_j * wh,
+            "consumed_wh": consumed,
+            "logic_wh": led.logic_j * wh,
+            "motor_wh": led.motor_j * wh,
+            "charger_loss_wh": led.charger_loss_j * wh,
+            "converter_loss_wh": led.converter_loss_j * wh,
+            "battery_loss_wh": led.battery_loss_j * wh,
+            "stored_start_wh": stored0,
+            "stored_end_wh": stored1,
+            "delta_stored_wh": delta,
+            "energy_balance_error_wh": err,
+            "energy_balance_rel": err / harvested if harvested > 0 else 0.0,
+            "initial_soc": bus.soc0,
+            "final_soc": bus.soc,
+            "min_soc": bus.min_soc,
+            "min_voltage_v": bus.min_voltage_v,
+            "brownouts": bus.brownouts,
+            "brownout_s": bus.brownout_s,
+            "distance_m": bus.distance_m,
+            "moving_s": bus.moving_s,
+            "energy_positive": energy_positive,
+        }
+
+
+def _td(seconds: float):
+    import pandas as pd
+
+    return pd.Timedelta(seconds=float(seconds))

@@ -1,0 +1,22 @@
+"""The one exception type a user can cause.
+
+Every error that bad input can produce (bad YAML, unknown key, out-of-range value, missing
+file, impossible geometry) is raised as :class:`ScenarioError`, carrying the file and the
+dotted key path, so the CLI can print it on one line and exit 2.
+"""
+
+from __future__ import annotations
+
+
+class ScenarioError(Exception):
+    """A user-caused input error, located by file and dotted key path."""
+
+    def __init__(self, source: str, key: str | None, message: str):
+        self.source = str(source)
+        self.key = key
+        self.message = " ".join(str(message).split())  # always one line
+        super().__init__(self.one_line())
+
+    def one_line(self) -> str:
+        where = self.source if not self.key else f"{self.source}: {self.key}"
+        return f"{where}: {self.message}"

@@ -1,0 +1,104 @@
+# Crystal Cove, California: four weeks of June on a 30 m wire under a stand of oaks.
+#
+# The default scenario. It is chosen so that the policy matters: a robot left where it was
+# installed (policy.kind: stationary) sits in deep shade and runs its battery down within
+# the four weeks, while the paper's solar-tracking algorithm (paper_sts) finds the sun
+# flecks along the wire and stays energy-positive. Try:
+#   raccoonsim run scenarios/crystal-cove-28d.yaml --set policy.kind=stationary
+# Every key and its default is documented in docs/scenario.md.
+
+name: crystal-cove-28d
+seed: 0                     # draws the synthetic stand below; another seed, another stand
+
+site:                       # Crystal Cove State Park, near UC Irvine (the paper's group)
+  latitude_deg: 33.574
+  longitude_deg: -117.840
+  altitude_m: 50            # coastal terrace
+  timezone: America/Los_Angeles
+
+simulation:
+  start: "2025-06-01"       # the issue: 28 days from 1 June (local midnight)
+  duration_days: 28
+  step_s: 60                # a minute resolves moving sun flecks (they cross a cell in minutes)
+  position_step_m: 0.25     # field positions every 25 cm: finer than a crown's penumbra
+
+weather:
+  model: clearsky           # June on the Californian coast: clear afternoons (fog is for issue 3)
+  linke_turbidity: 3.0      # coastal summer value (Remund et al. 2003 maps give 2.5-3.5)
+  air_temperature_c: 20     # June mean at the coast
+  wind_speed_m_s: 1.0       # sheltered under the canopy
+  albedo: 0.15              # forest floor
+
+wire:
+  length_m: 30              # the issue's 30 m wire between two trees
+  azimuth_deg: 90           # east-west: the sun's shadows sweep along the wire during the day
+  height_a_m: 8             # below the crowns (crown bases are 10-14 m up)
+  height_b_m: 8             # level wire
+
+canopy:
+  source: synthetic
+  n_trees: 30               # a closed stand: sky view 0.1-0.5 along the wire
+  tree_height_min_m: 14     # coast live oak / sycamore heights
+  tree_height_max_m: 22
+  crown_radius_min_m: 2.5
+  crown_radius_max_m: 5.0
+  crown_depth_fraction: 0.45
+  lateral_extent_m: 12      # trees within 12 m either side of the wire
+  margin_m: 25              # and 25 m beyond each anchor: low sun shades from far away
+  cell_size_m: 0.5          # like a 0.5 m LiDAR canopy height model
+  leaf_area_density_m2_m3: 1.0    # dense oak crowns: a 6 m path through one passes ~5 % of the beam
+  extinction_coefficient: 0.5     # spherical leaf angle distribution (Campbell & Norman 1998)
+
+panel:
+  peak_power_w: 2.0         # small 6 V panel; in this shade it reads ~0.07 W as in the paper
+  gamma_per_c: -0.004       # crystalline silicon
+  tilt_deg: 0               # flat on the robot's back
+  azimuth_deg: 180
+
+mppt:
+  model: ideal
+  tracking_efficiency: 0.98 # P&O steady state (Femia et al. 2005)
+  settling_s: 0.05          # the paper: P&O trackers settle within 50 ms
+  charger_efficiency: 0.90  # same class as the paper's converters
+
+converters:                 # the paper: both "around 90 %"
+  boost_efficiency: 0.90
+  boost_output_v: 12
+  buck_boost_efficiency: 0.90
+  buck_boost_output_v: 5
+
+battery:                    # 2S Li-ion; the paper's electronics run from 8.2 V down to 4 V
+  capacity_ah: 2.0
+  initial_soc: 0.8          # charged on the ground, some lost on the climb
+  v_max: 8.2
+  v_min: 4.0
+  internal_resistance_ohm: 0.15
+  max_charge_current_a: 1.0
+  restart_soc: 0.05
+
+loads:
+  logic_w: 0.12             # MCU mostly asleep, two INA219, no radio: ~3.2 Wh/day from the pack
+
+robot:
+  mass_kg: 1.5
+  speed_m_s: 0.0166666667   # the paper: 1 m/min, held by a PID loop
+  friction_coefficient: 0.05
+  gear_ratio: 28            # the paper: 28:1 worm gear, self-locking
+  gear_efficiency: 0.35     # self-locking worms are below 50 % efficient
+  wheel_radius_m: 0.02
+  motor_efficiency: 0.6
+  motor_no_load_w: 0.4
+  start_m: 1.0              # installed near anchor A, where this stand leaves ~1.5 Wh/day of sun
+
+policy:                     # the paper's STS parameters
+  kind: paper_sts
+  power_threshold_w: 0.05   # P0 > 0.05 W: sun around
+  drop_fraction: 0.2        # condition A: 20 % below G_best
+  initial_step_m: 7.8       # the 14:03 trial
+  reinit_step_m: 2.25       # the 14:28 trial
+  initial_inertia: 1.0      # open in the paper
+  damping: 0.5              # open in the paper: halve the step on each reversal
+  min_step_m: 0.25          # open: a search ends below one field cell
+  max_iterations: 60
+  wait_s: 0.05              # T_p >= 50 ms for the MPPT
+  check_period_s: 1500      # the paper's trials were 25 minutes apart
