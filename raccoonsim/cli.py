@@ -32,7 +32,9 @@ DAYS_HELP = "Override simulation.duration_days."
 
 
 def _console(stderr: bool = False) -> Console:
-    return Console(stderr=stderr, highlight=False, soft_wrap=True)
+    stream = sys.stderr if stderr else sys.stdout
+    width = None if stream.isatty() else 120  # logs and CI: do not squeeze tables to 80 columns
+    return Console(stderr=stderr, highlight=False, soft_wrap=True, width=width)
 
 
 def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool) -> dict[str, Any]:

@@ -70,6 +70,7 @@ class _Motion:
     velocity_m_s: float  # signed
     t1_s: float
     motor_w: float
+    x1_m: float  # the target, returned exactly on arrival (no round-off past the wire's end)
 
 
 @dataclass
@@ -162,7 +163,9 @@ class PowerBus:
         m = self.motion
         if m is None:
             return self.position_m
-        return m.x0_m + m.velocity_m_s * (min(max(t_s, m.t0_s), m.t1_s) - m.t0_s)
+        if t_s >= m.t1_s:
+            return m.x1_m
+        return m.x0_m + m.velocity_m_s * (max(t_s, m.t0_s) - m.t0_s)
 
     def start_motion(self, target_m: float, motor_w: float, speed_m_s: float) -> float:
         """Begin a move now; returns its duration (0 if already there or dead)."""
@@ -171,7 +174,8 @@ class PowerBus:
             return 0.0
         dur = abs(dx) / speed_m_s
         self.settle_from_w = self.tracked_w(self.t_s)
-        self.motion = _Motion(self.t_s, self.position_m, math.copysign(speed_m_s, dx), self.t_s + dur, motor_w)
+        self.motion = _Motion(self.t_s, self.position_m, math.copysign(speed_m_s, dx), self.t_s + dur, motor_w,
+                              float(target_m))
         return dur
 
     def _stop_motion(self, t_s: float) -> None:

@@ -3,7 +3,7 @@
 One pydantic model per YAML section, ``extra="forbid"`` everywhere, units in the key names
 (see DESIGN.md). Each field carries its unit and the source of its default in
 ``json_schema_extra``; ``docs/scenario.md`` is generated from these models
-(``python -m raccoonsim.scenario > docs/scenario.md``) and a test keeps the two in step.
+(``python -m raccoonsim._gendocs > docs/scenario.md``) and a test keeps the two in step.
 
 Loading: :func:`load_scenario` reads YAML, applies ``--set dotted.key=value`` overrides
 (values parsed as YAML) and validates; every failure is a :class:`ScenarioError` naming the
@@ -13,7 +13,6 @@ file (or ``--set``) and the dotted key path.
 from __future__ import annotations
 
 import copy
-import sys
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
@@ -34,7 +33,7 @@ def _f(default: Any, unit: str, source: str, description: str, **kw: Any) -> Any
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
 
 
 class Site(_Section):
@@ -385,12 +384,21 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
                   days: float | None = None) -> Scenario:
     """Read, override, validate. ``days`` is the CLI's ``--days`` shortcut."""
     data = copy.deepcopy(read_yaml(path))
+    set_keys: list[str] = []
     for text in overrides:
         key, value = parse_override(text)
         apply_override(data, key, value)
+        set_keys.append(key)
     if days is not None:
         apply_override(data, "simulation.duration_days", days)
-    return scenario_from_dict(data, source=str(path))
+        set_keys.append("simulation.duration_days")
+    try:
+        return scenario_from_dict(data, source=str(path))
+    except ScenarioError as exc:
+        # blame the command line when the bad value came from it
+        if exc.key and any(exc.key == k or exc.key.startswith(k + ".") for k in set_keys):
+            raise ScenarioError(f"{path} (from --set)", exc.key, exc.message) from None
+        raise
 
 
 # ---- docs ----------------------------------------------------------------------------------
@@ -399,7 +407,7 @@ def scenario_docs_markdown() -> str:
     lines = [
         "# Scenario reference",
         "",
-        "Generated from `raccoonsim/scenario.py` by `python -m raccoonsim.scenario > docs/scenario.md`;",
+        "Generated from `raccoonsim/scenario.py` by `python -m raccoonsim._gendocs > docs/scenario.md`;",
         "a test fails when the two differ. Every section is optional and every key has a default;",
         "unknown keys are errors. Any key can be overridden on the command line with",
         "`--set section.key=value` (the value is parsed as YAML and validated like the file).",
@@ -446,6 +454,3 @@ def scenario_docs_markdown() -> str:
                          f"{default(info)} | {rng(info)} | {extra.get('source', '-')} |")
     return "\n".join(line for line in lines) + "\n"
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.stdout.write(scenario_docs_markdown())

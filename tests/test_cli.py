@@ -1,0 +1,140 @@
+"""The CLI through its real entry point: exit codes, one-line errors, no partial outputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from raccoonsim.cli import main
+
+DEFAULT = "scenarios/crystal-cove-28d.yaml"
+
+
+def _one_line_error(err: str, *needles: str) -> None:
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("error: ")
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+
+
+def test_run_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "cc"
+    assert main(["run", DEFAULT, "--out", str(out), "--days", "2", "-q"]) == 0
+    for name in ("timeseries.parquet", "events.parquet", "summary.json"):
+        assert (out / name).is_file()
+    assert not (tmp_path / "cc.partial").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sim_days"] == pytest.approx(2.0)
+    assert len(pd.read_parquet(out / "timeseries.parquet")) == 2 * 1440
+
+
+def test_run_set_overrides_reach_the_run(tmp_path):
+    out = tmp_path / "st"
+    assert main(["run", DEFAULT, "--out", str(out), "--days", "1", "-q",
+                 "--set", "policy.kind=stationary", "--set", "battery.capacity_ah=3.5"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["policy"] == "stationary" and s["distance_m"] == 0.0
+    assert s["provenance"]["scenario"]["battery"]["capacity_ah"] == 3.5
+
+
+def test_run_prints_a_summary_table(tmp_path, capsys):
+    assert main(["run", DEFAULT, "--out", str(tmp_path / "o"), "--days", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "harvested" in out and "energy-positive" in out and "energy balance error" in out
+
+
+def test_check_passes_for_the_default_and_fails_for_a_stationary_robot(capsys):
+    assert main(["check", DEFAULT]) == 0
+    assert "1 passed, 0 failed" in capsys.readouterr().out
+    assert main(["check", DEFAULT, "--set", "policy.kind=stationary"]) == 1
+    assert "0 passed, 1 failed" in capsys.readouterr().out
+
+
+def test_check_min_soc_threshold(capsys):
+    # two days of the default never get near SOC 0, but not above 0.99 either
+    assert main(["check", DEFAULT, "--days", "2", "--min-soc", "0.1"]) == 0
+    assert main(["check", DEFAULT, "--days", "2", "--min-soc", "0.99"]) == 1
+
+
+def test_validate(capsys, tmp_path):
+    assert main(["validate", DEFAULT]) == 0
+    assert "ok:" in capsys.readouterr().out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("battery:\n  capacity_ah: 0\n")
+    assert main(["validate", DEFAULT, str(bad)]) == 2
+    _one_line_error(capsys.readouterr().err, str(bad), "battery.capacity_ah")
+
+
+BAD_FILES = {
+    "unknown_key": ("battery:\n  capcity_ah: 2\n", "battery.capcity_ah"),
+    "unknown_section": ("batery:\n  capacity_ah: 2\n", "batery"),
+    "wrong_type": ("battery:\n  capacity_ah: lots\n", "battery.capacity_ah"),
+    "out_of_range": ("policy:\n  drop_fraction: 1.5\n", "policy.drop_fraction"),
+    "bad_literal": ("policy:\n  kind: teleport\n", "policy.kind"),
+    "cross_check": ("robot:\n  start_m: 31\n", "robot.start_m"),
+    "bad_timezone": ("site:\n  timezone: Mars/Olympus\n", "site.timezone"),
+    "broken_yaml": ("battery: [1, 2\n", "invalid YAML"),
+    "empty": ("", "empty"),
+    "not_a_mapping": ("- 1\n- 2\n", "mapping"),
+    "nan": ("battery:\n  capacity_ah: .nan\n", "battery.capacity_ah"),
+    "step_not_dividing_day": ("simulation:\n  step_s: 7\n", "simulation.step_s"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+@pytest.mark.parametrize("command", ["run", "check", "validate"])
+def test_bad_input_is_one_line_exit_2_and_no_output(case, command, tmp_path, capsys):
+    text, needle = BAD_FILES[case]
+    path = tmp_path / f"{case}.yaml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    argv = [command, str(path)] + (["--out", str(out)] if command == "run" else [])
+    assert main(argv) == 2
+    _one_line_error(capsys.readouterr().err, str(path), needle)
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+
+
+@pytest.mark.parametrize("setting, needle", [
+    ("battery.capcity_ah=1", "battery.capcity_ah"),
+    ("nosuch.key=1", "nosuch.key"),
+    ("battery.capacity_ah=-2", "battery.capacity_ah"),
+    ("battery.capacity_ah=[1", "battery.capacity_ah"),
+    ("battery.capacity_ah.x=1", "battery.capacity_ah.x"),
+    ("battery", "battery"),
+])
+def test_bad_set_is_one_line_exit_2(setting, needle, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", DEFAULT, "--out", str(out), "--set", setting]) == 2
+    _one_line_error(capsys.readouterr().err, needle)
+    assert not out.exists()
+
+
+def test_missing_file_and_usage_errors(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.yaml")]) == 2
+    _one_line_error(capsys.readouterr().err, "nope.yaml", "no such file")
+    assert main(["run", DEFAULT, "--bogus"]) == 2
+    _one_line_error(capsys.readouterr().err, "--bogus")
+    assert main(["run"]) == 2
+    _one_line_error(capsys.readouterr().err)
+
+
+def test_console_script_end_to_end(tmp_path):
+    """The installed `raccoonsim` script, as a user runs it."""
+    exe = Path(sys.executable).with_name("raccoonsim")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-c", "from raccoonsim.cli import entry; entry()"]
+    ok = subprocess.run(cmd + ["run", DEFAULT, "--days", "1", "-q", "--out", str(tmp_path / "o")],
+                        capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "o" / "summary.json").is_file()
+    bad = subprocess.run(cmd + ["run", DEFAULT, "--set", "battery.v_min=9", "--out", str(tmp_path / "b")],
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2
+    _one_line_error(bad.stderr, "battery.v_min")
+    assert not (tmp_path / "b").exists()

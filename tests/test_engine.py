@@ -1,0 +1,143 @@
+"""Whole-run invariants of the engine: energy balance, bounds, the policy contrast."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import raccoonsim
+from raccoonsim import motor
+from raccoonsim.scenario import Scenario
+
+
+def test_energy_balance_closes_on_default_28_day_run(sts_run, stationary_run):
+    for _, res in (sts_run, stationary_run):
+        s = res.summary
+        assert s["complete"] and s["sim_days"] == pytest.approx(28.0)
+        total = s["consumed_wh"] + s["charger_loss_wh"] + s["converter_loss_wh"] + s["battery_loss_wh"] \
+            + s["delta_stored_wh"]
+        assert abs(s["harvested_wh"] - total) <= 1e-3 * s["harvested_wh"]
+        assert abs(s["energy_balance_error_wh"]) <= 1e-3 * s["harvested_wh"]
+
+
+def test_stationary_runs_down_while_paper_sts_stays_energy_positive(sts_run, stationary_run):
+    sts, stat = sts_run[1].summary, stationary_run[1].summary
+    assert stat["brownouts"] >= 1 and not stat["energy_positive"]
+    assert stat["distance_m"] == 0.0 and stat["motor_wh"] == 0.0
+    assert sts["energy_positive"] and sts["brownouts"] == 0 and sts["min_soc"] > 0.2
+    assert sts["distance_m"] > 30.0 and sts["motor_wh"] > 0.0
+    # the tracker earns its motor energy back: more net energy than sitting still
+    assert sts["harvested_wh"] - sts["motor_wh"] > stat["harvested_wh"]
+
+
+def test_logic_energy_is_load_times_alive_time(stationary_run):
+    sc, res = stationary_run
+    s = res.summary
+    alive_h = (28 * 86400.0 - s["brownout_s"]) / 3600.0
+    assert s["logic_wh"] == pytest.approx(sc.loads.logic_w * alive_h, rel=1e-9)
+    assert s["converter_loss_wh"] == pytest.approx(
+        s["logic_wh"] * (1 / sc.converters.buck_boost_efficiency - 1), rel=1e-9)
+
+
+def test_motor_energy_is_drive_power_times_moving_time(sts_run):
+    sc, res = sts_run
+    s = res.summary
+    # level wire: friction only, the same both ways; hand-evaluated drive power
+    f_n = sc.robot.friction_coefficient * sc.robot.mass_kg * motor.G_M_S2
+    p_w = f_n * sc.robot.speed_m_s / (sc.robot.gear_efficiency * sc.robot.motor_efficiency) + sc.robot.motor_no_load_w
+    assert s["motor_wh"] == pytest.approx(p_w * s["moving_s"] / 3600.0, rel=1e-6)
+    assert s["distance_m"] == pytest.approx(s["moving_s"] * sc.robot.speed_m_s, rel=1e-6)
+
+
+def test_timeseries_integrates_to_the_summary(sts_run):
+    sc, res = sts_run
+    ts = pd.read_parquet(res.out_dir / "timeseries.parquet")
+    dt_h = sc.simulation.step_s / 3600.0
+    s = res.summary
+    assert ts["harvested_power_w"].sum() * dt_h == pytest.approx(s["harvested_wh"], rel=1e-9)
+    assert ts["motor_power_w"].sum() * dt_h == pytest.approx(s["motor_wh"], rel=1e-9)
+    assert ts["load_power_w"].sum() * dt_h == pytest.approx(s["logic_wh"], rel=1e-9)
+    # harvest never exceeds what the tracker can take from the light where the robot is
+    assert (ts["harvested_power_w"] <= sc.mppt.tracking_efficiency * ts["pv_power_w"] + 1e-12).all()
+
+
+def test_bounds_hold_throughout(sts_run, stationary_run):
+    for sc, res in (sts_run, stationary_run):
+        ts = pd.read_parquet(res.out_dir / "timeseries.parquet")
+        assert ts["soc"].between(0.0, 1.0).all()
+        assert (ts["battery_voltage_v"] >= sc.battery.v_min - 1e-9).all()
+        assert (ts["battery_voltage_v"] <= sc.battery.v_max + 1e-6).all()
+        assert ts["position_m"].between(0.0, sc.wire.length_m).all()
+        assert (ts["pv_power_w"] >= 0).all()
+
+
+def test_night_has_no_harvest(sts_run):
+    sc, res = sts_run
+    ts = pd.read_parquet(res.out_dir / "timeseries.parquet")
+    local_hour = ts["time"].dt.tz_convert(sc.site.timezone).dt.hour
+    night = (local_hour >= 22) | (local_hour < 4)
+    assert night.sum() > 1000
+    assert (ts.loc[night, "harvested_power_w"] == 0).all()
+
+
+def test_brownout_sheds_loads_and_the_robot_restarts(tmp_path):
+    # stationary in the default stand's deep shade with a tiny pack: it must brown out at
+    # night and reboot once the sun has refilled restart_soc
+    sc = raccoonsim.load_scenario(
+        "scenarios/crystal-cove-28d.yaml",
+        ["policy.kind=stationary", "battery.capacity_ah=0.2", "battery.initial_soc=0.3", "simulation.duration_days=3"])
+    res = raccoonsim.run(sc, out_dir=tmp_path / "r")
+    ev = pd.read_parquet(tmp_path / "r" / "events.parquet")
+    ts = pd.read_parquet(tmp_path / "r" / "timeseries.parquet")
+    assert (ev["decision"] == "brownout").sum() >= 1
+    assert (ev["decision"] == "restart").sum() >= 1
+    dead = ~ts["alive"]
+    assert dead.sum() > 0
+    assert (ts.loc[dead, "load_power_w"] == 0).all()
+    assert res.summary["energy_positive"] is False
+    s = res.summary
+    assert abs(s["energy_balance_error_wh"]) <= 1e-3 * s["harvested_wh"]
+
+
+def test_full_battery_curtails_the_harvest():
+    sc = Scenario.model_validate({"simulation": {"duration_days": 2}, "canopy": {"source": "none"},
+                                  "battery": {"initial_soc": 0.99}, "policy": {"kind": "stationary"}})
+    s = raccoonsim.run(sc).summary
+    assert s["curtailed_wh"] > 1.0
+    assert s["final_soc"] > 0.95
+    assert abs(s["energy_balance_error_wh"]) <= 1e-3 * s["harvested_wh"]
+
+
+def test_same_seed_same_run_other_seed_other_stand():
+    base = {"simulation": {"duration_days": 2}}
+    a = raccoonsim.run(Scenario.model_validate({**base, "seed": 5})).summary
+    b = raccoonsim.run(Scenario.model_validate({**base, "seed": 5})).summary
+    c = raccoonsim.run(Scenario.model_validate({**base, "seed": 6})).summary
+    keys = ["harvested_wh", "motor_wh", "final_soc", "distance_m"]
+    assert [a[k] for k in keys] == [b[k] for k in keys]
+    assert a["available_wh"] != c["available_wh"]
+
+
+def test_open_sky_harvest_matches_pvlib_directly():
+    """No canopy, stationary: available energy equals pvlib's own chain over the same grid."""
+    import pvlib
+
+    sc = Scenario.model_validate({"simulation": {"duration_days": 1}, "canopy": {"source": "none"},
+                                  "policy": {"kind": "stationary"}})
+    s = raccoonsim.run(sc).summary
+    times = pd.date_range(sc.start_timestamp(), periods=1440, freq="60s") + pd.Timedelta(seconds=30)
+    loc = pvlib.location.Location(sc.site.latitude_deg, sc.site.longitude_deg, tz=sc.site.timezone,
+                                  altitude=sc.site.altitude_m)
+    cs = loc.get_clearsky(times, linke_turbidity=sc.weather.linke_turbidity)
+    ghi = cs["ghi"].to_numpy()  # horizontal panel, open sky: POA = GHI
+    t_cell = sc.weather.air_temperature_c + ghi / (25.0 + 6.84 * sc.weather.wind_speed_m_s)
+    p = sc.panel.peak_power_w * ghi / 1000.0 * (1 + sc.panel.gamma_per_c * (t_cell - 25.0))
+    assert s["available_wh"] == pytest.approx(p.sum() / 60.0, rel=2e-3)
+
+
+def test_partial_day_runs_and_balances():
+    sc = Scenario.model_validate({"simulation": {"duration_days": 1.5}})
+    s = raccoonsim.run(sc).summary
+    assert s["sim_days"] == pytest.approx(1.5)
+    assert abs(s["energy_balance_error_wh"]) <= 1e-3 * max(s["harvested_wh"], 1e-9) + 1e-9

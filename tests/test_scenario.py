@@ -1,0 +1,87 @@
+"""The schema: docs in step with the code, overrides, shipped scenarios."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from raccoonsim.errors import ScenarioError
+from raccoonsim.scenario import Scenario, _field_model, load_scenario, parse_override, scenario_docs_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+
+REQUIRED_KEYS = [
+    "site.latitude_deg", "site.longitude_deg", "site.altitude_m", "site.timezone", "simulation.start",
+    "simulation.duration_days", "simulation.step_s", "wire.length_m", "canopy.source", "panel.peak_power_w",
+    "battery.capacity_ah", "battery.initial_soc", "battery.v_max", "battery.v_min", "loads.logic_w",
+    "policy.kind", "policy.power_threshold_w", "policy.drop_fraction", "policy.initial_step_m",
+    "policy.reinit_step_m", "policy.damping", "policy.wait_s", "policy.check_period_s",
+]
+
+
+def _all_keys():
+    for name in Scenario.model_fields:
+        sub = _field_model(Scenario, name)
+        if sub is None:
+            yield name, Scenario.model_fields[name]
+        else:
+            for key, info in sub.model_fields.items():
+                yield f"{name}.{key}", info
+
+
+def test_docs_are_generated_from_the_schema():
+    committed = (ROOT / "docs" / "scenario.md").read_text()
+    assert committed == scenario_docs_markdown(), "run: python -m raccoonsim._gendocs > docs/scenario.md"
+
+
+def test_every_key_has_meaning_unit_and_source():
+    keys = dict(_all_keys())
+    for k in REQUIRED_KEYS:
+        assert k in keys, k
+    for k, info in keys.items():
+        assert info.description, k
+        extra = info.json_schema_extra or {}
+        assert extra.get("unit") and extra.get("source"), k
+
+
+def test_paper_defaults():
+    sc = Scenario()
+    assert (sc.battery.v_max, sc.battery.v_min) == (8.2, 4.0)
+    assert sc.policy.power_threshold_w == 0.05 and sc.policy.drop_fraction == 0.2
+    assert (sc.policy.initial_step_m, sc.policy.reinit_step_m, sc.policy.wait_s) == (7.8, 2.25, 0.05)
+    assert sc.simulation.step_s == 60 and sc.robot.gear_ratio == 28
+    assert sc.robot.speed_m_s == pytest.approx(1 / 60)
+    assert sc.converters.boost_efficiency == 0.9 and sc.converters.buck_boost_efficiency == 0.9
+
+
+def test_override_values_are_parsed_as_yaml():
+    assert parse_override("battery.capacity_ah=4") == ("battery.capacity_ah", 4)
+    assert parse_override("name=two words") == ("name", "two words")
+    assert parse_override("canopy.source=none") == ("canopy.source", "none")
+    sc = load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml",
+                       ["battery.capacity_ah=4", "canopy.source=none"], days=3)
+    assert sc.battery.capacity_ah == 4.0 and sc.canopy.source == "none"
+    assert sc.simulation.duration_days == 3
+
+
+def test_override_errors_name_the_command_line():
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", ["battery.initial_soc=2"])
+    assert "--set" in e.value.source and e.value.key == "battery.initial_soc"
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", ["wire.lenght_m=3"])
+    assert e.value.key == "wire.lenght_m" and "unknown key" in e.value.message
+
+
+def test_start_is_local_time_at_the_site():
+    sc = Scenario.model_validate({"simulation": {"start": "2025-06-01"}})
+    ts = sc.start_timestamp()
+    assert str(ts.tz) == "America/Los_Angeles" and ts.hour == 0
+    assert ts.tz_convert("UTC").hour == 7  # PDT is UTC-7
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_scenarios_validate(path):
+    sc = load_scenario(path)
+    assert sc.name
