@@ -12,8 +12,10 @@ Systems* vol. 1, 2015, ch. 2):
     dSOC/dt = I / (3600 * Q)                   coulomb counting, Q in Ah
     E_stored(SOC) = 3600 * Q * integral_0^SOC OCV(s) ds   [J]
 
-so over a step the terminal energy splits exactly into the change of stored energy plus
-the I^2 R0 loss, provided OCV is taken at the step's mean SOC (a midpoint step is used).
+so over a step the terminal energy splits into the change of stored energy plus the I^2 R0
+loss, exactly if OCV is taken at the step's mean SOC; the midpoint step used here estimates
+that mean from a first guess of the current, which leaves an error of second order in dt
+(about 3e-5 of the step's energy for a one-hour step, 1e-9 for the engine's minute steps).
 OCV(SOC) is the piecewise-linear table ``data/ocv_2s_li_ion.csv`` spanning 4.0-8.2 V.
 
 Limits

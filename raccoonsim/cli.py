@@ -128,7 +128,8 @@ def check(
                       f"{s['min_voltage_v']:.2f}", str(s["brownouts"]), f"{s['delta_stored_wh']:+.2f}",
                       "pass" if ok else "FAIL")
     _console().print(table)
-    _console().print(f"{len(loaded) - failed} passed, {failed} failed (min SOC > {min_soc:g}, no brownout)")
+    _console().print(f"{len(loaded) - failed} of {len(loaded)} scenarios energy-positive "
+                     f"(SOC above {min_soc:g} and no brownout throughout)")
     return 1 if failed else 0
 
 

@@ -173,7 +173,7 @@ class PowerBus:
         if abs(dx) < 1e-12 or not self.alive:
             return 0.0
         dur = abs(dx) / speed_m_s
-        self.settle_from_w = self.tracked_w(self.t_s)
+        self.settle_from_w = self.measure(self.t_s)  # where the tracker is now, settled or not
         self.motion = _Motion(self.t_s, self.position_m, math.copysign(speed_m_s, dx), self.t_s + dur, motor_w,
                               float(target_m))
         return dur

@@ -52,9 +52,9 @@ def test_run_prints_a_summary_table(tmp_path, capsys):
 
 def test_check_passes_for_the_default_and_fails_for_a_stationary_robot(capsys):
     assert main(["check", DEFAULT]) == 0
-    assert "1 passed, 0 failed" in capsys.readouterr().out
+    assert "1 of 1 scenarios energy-positive" in capsys.readouterr().out
     assert main(["check", DEFAULT, "--set", "policy.kind=stationary"]) == 1
-    assert "0 passed, 1 failed" in capsys.readouterr().out
+    assert "0 of 1 scenarios energy-positive" in capsys.readouterr().out
 
 
 def test_check_min_soc_threshold(capsys):

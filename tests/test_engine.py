@@ -141,3 +141,23 @@ def test_partial_day_runs_and_balances():
     s = raccoonsim.run(sc).summary
     assert s["sim_days"] == pytest.approx(1.5)
     assert abs(s["energy_balance_error_wh"]) <= 1e-3 * max(s["harvested_wh"], 1e-9) + 1e-9
+
+
+def test_a_reading_before_the_mppt_settles_sees_the_old_power(tmp_path):
+    # wait_s = 0 with a tracker that needs a whole minute: every reading taken right after a
+    # move still shows the power from before the move, so a search cannot tell positions apart
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml",
+                                  ["simulation.duration_days=1", "policy.wait_s=0", "mppt.settling_s=60"])
+    raccoonsim.run(sc, out_dir=tmp_path / "r")
+    ev = pd.read_parquet(tmp_path / "r" / "events.parquet")
+    ev = ev[ev["decision"].isin(["search_start", "new_best", "reverse", "keep"])]
+    start = ev.index[ev["decision"] == "search_start"][0]
+    first_search = ev.loc[start:].iloc[:4]
+    assert len(first_search) == 4
+    assert np.allclose(first_search["measured_w"], first_search["measured_w"].iloc[0])
+    # and with the paper's T_p >= settling time the same positions read differently
+    sc2 = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", ["simulation.duration_days=1"])
+    raccoonsim.run(sc2, out_dir=tmp_path / "s")
+    ev2 = pd.read_parquet(tmp_path / "s" / "events.parquet")
+    ev2 = ev2[ev2["decision"].isin(["search_start", "new_best", "reverse", "keep"])]
+    assert ev2["measured_w"].iloc[:4].nunique() > 1
