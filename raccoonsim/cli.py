@@ -44,10 +44,9 @@ def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: boo
         return api_run(sc, out_dir=out_dir, source=source).summary
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("days"), TimeElapsedColumn(), console=_console(stderr=True), transient=True) as bar:
-        n = int(-(-sc.simulation.duration_days // 1))
-        task = bar.add_task(sc.name, total=n)
+        task = bar.add_task(sc.name, total=None)
         return api_run(sc, out_dir=out_dir, source=source,
-                       progress=lambda done, total: bar.update(task, completed=done)).summary
+                       progress=lambda done, total: bar.update(task, completed=done, total=total)).summary
 
 
 def summary_table(summary: dict[str, Any], title: str) -> Table:

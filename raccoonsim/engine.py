@@ -92,8 +92,8 @@ class PowerBus:
         self.on_day = on_day
         self.step_s = sc.simulation.step_s
         self.spd = pfield.steps_per_day
-        self.end_s = sc.simulation.duration_days * 86400.0
-        self.n_total = int(round(self.end_s / self.step_s))
+        self.end_s = pfield.end_s
+        self.n_total = pfield.total_steps
         self.bp = bat.BatteryParams.from_scenario(sc.battery)
         self.mp = mppt_mod.MpptParams.from_scenario(sc.mppt)
         self.boost, self.buck = conv.from_scenario(sc.converters)

@@ -62,12 +62,21 @@ class PowerField:
         self.sky_view = canopy_mod.sky_view_fraction(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable(self.raster, self.points_xyz)
 
+    @property
+    def total_steps(self) -> int:
+        """Grid steps in the run: the duration rounded down to whole steps."""
+        return int(np.floor(self.sc.simulation.duration_days * 86400.0 / self.step_s + 1e-9))
+
+    @property
+    def end_s(self) -> float:
+        return self.total_steps * self.step_s
+
     def n_days(self) -> int:
-        return int(np.ceil(self.sc.simulation.duration_days - 1e-9))
+        return -(-self.total_steps // self.steps_per_day)
 
     def day(self, day: int) -> DayField:
         """The field for simulated day ``day`` (0-based), truncated at the run's end."""
-        total_steps = int(round(self.sc.simulation.duration_days * 86400.0 / self.step_s))
+        total_steps = self.total_steps
         k0 = day * self.steps_per_day
         n = min(self.steps_per_day, total_steps - k0)
         offsets = (k0 + np.arange(n)) * self.step_s

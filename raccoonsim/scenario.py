@@ -262,6 +262,9 @@ class Scenario(_Section):
 # ---- cross-section checks: each names the key it blames ----------------------------------
 def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     bad: list[tuple[str, str]] = []
+    if sc.simulation.duration_days * 86400.0 < sc.simulation.step_s:
+        bad.append(("simulation.duration_days", f"shorter than one grid step (simulation.step_s = "
+                                                f"{sc.simulation.step_s:g} s)"))
     wire_dh = abs(sc.wire.height_b_m - sc.wire.height_a_m)
     if wire_dh >= sc.wire.length_m:
         bad.append(("wire.height_b_m", "the anchors' height difference must be less than wire.length_m"))
@@ -384,20 +387,21 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
                   days: float | None = None) -> Scenario:
     """Read, override, validate. ``days`` is the CLI's ``--days`` shortcut."""
     data = copy.deepcopy(read_yaml(path))
-    set_keys: list[str] = []
+    set_keys: list[tuple[str, str]] = []
     for text in overrides:
         key, value = parse_override(text)
         apply_override(data, key, value)
-        set_keys.append(key)
+        set_keys.append((key, "--set"))
     if days is not None:
         apply_override(data, "simulation.duration_days", days)
-        set_keys.append("simulation.duration_days")
+        set_keys.append(("simulation.duration_days", "--days"))
     try:
         return scenario_from_dict(data, source=str(path))
     except ScenarioError as exc:
         # blame the command line when the bad value came from it
-        if exc.key and any(exc.key == k or exc.key.startswith(k + ".") for k in set_keys):
-            raise ScenarioError(f"{path} (from --set)", exc.key, exc.message) from None
+        for k, flag in reversed(set_keys):  # the last override of a key is the one in force
+            if exc.key and (exc.key == k or exc.key.startswith(k + ".")):
+                raise ScenarioError(f"{path} (from {flag})", exc.key, exc.message) from None
         raise
 
 

@@ -85,6 +85,9 @@ BAD_FILES = {
     "not_a_mapping": ("- 1\n- 2\n", "mapping"),
     "nan": ("battery:\n  capacity_ah: .nan\n", "battery.capacity_ah"),
     "step_not_dividing_day": ("simulation:\n  step_s: 7\n", "simulation.step_s"),
+    "shorter_than_a_step": ("simulation:\n  duration_days: 0.0001\n", "simulation.duration_days"),
+    "inf": ("wire:\n  length_m: .inf\n", "wire.length_m"),
+    "huge": ("simulation:\n  duration_days: 1.0e+300\n", "simulation.duration_days"),
 }
 
 
@@ -114,6 +117,12 @@ def test_bad_set_is_one_line_exit_2(setting, needle, tmp_path, capsys):
     assert main(["run", DEFAULT, "--out", str(out), "--set", setting]) == 2
     _one_line_error(capsys.readouterr().err, needle)
     assert not out.exists()
+
+
+def test_days_errors_blame_the_flag(tmp_path, capsys):
+    assert main(["run", DEFAULT, "--days", "0.0001", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys.readouterr().err, "(from --days)", "simulation.duration_days")
+    assert not (tmp_path / "o").exists()
 
 
 def test_missing_file_and_usage_errors(tmp_path, capsys):

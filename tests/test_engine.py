@@ -136,10 +136,13 @@ def test_open_sky_harvest_matches_pvlib_directly():
     assert s["available_wh"] == pytest.approx(p.sum() / 60.0, rel=2e-3)
 
 
-def test_partial_day_runs_and_balances():
-    sc = Scenario.model_validate({"simulation": {"duration_days": 1.5}})
-    s = raccoonsim.run(sc).summary
-    assert s["sim_days"] == pytest.approx(1.5)
+@pytest.mark.parametrize("days, steps", [(1.5, 2160), (0.5004, 720), (0.01, 14)])
+def test_partial_days_run_whole_grid_steps_and_balance(days, steps, tmp_path):
+    # the duration is rounded down to whole grid steps: 0.5004 d = 720.58 min -> 720 steps
+    sc = Scenario.model_validate({"simulation": {"duration_days": days}})
+    s = raccoonsim.run(sc, out_dir=tmp_path / "r").summary
+    assert s["sim_days"] == pytest.approx(steps * 60 / 86400)
+    assert len(pd.read_parquet(tmp_path / "r" / "timeseries.parquet")) == steps
     assert abs(s["energy_balance_error_wh"]) <= 1e-3 * max(s["harvested_wh"], 1e-9) + 1e-9
 
 
