@@ -37,16 +37,16 @@ def _console(stderr: bool = False) -> Console:
     return Console(stderr=stderr, highlight=False, soft_wrap=True, width=width)
 
 
-def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool) -> dict[str, Any]:
+def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool):
     from . import run as api_run
 
     if not show_progress:
-        return api_run(sc, out_dir=out_dir, source=source).summary
+        return api_run(sc, out_dir=out_dir, source=source)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("days"), TimeElapsedColumn(), console=_console(stderr=True), transient=True) as bar:
         task = bar.add_task(sc.name, total=None)
         return api_run(sc, out_dir=out_dir, source=source,
-                       progress=lambda done, total: bar.update(task, completed=done, total=total)).summary
+                       progress=lambda done, total: bar.update(task, completed=done, total=total))
 
 
 def summary_table(summary: dict[str, Any], title: str) -> Table:
@@ -82,8 +82,9 @@ def run(
     days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary table."),
+    plot: bool = typer.Option(True, "--plot/--no-plot", help="Also draw overview.png (power field, SOC, energy per day)."),
 ) -> int:
-    """Simulate a scenario; write timeseries.parquet, events.parquet and summary.json."""
+    """Simulate a scenario; write timeseries.parquet, events.parquet, summary.json and overview.png."""
     sc = load_scenario(scenario, set_, days=days)
     out_dir = out if out is not None else Path("out") / scenario.stem
     if out_dir.exists() and not out_dir.is_dir():
@@ -92,16 +93,22 @@ def run(
     if partial.exists():
         shutil.rmtree(partial)
     try:
-        summary = _run_one(sc, str(scenario), partial, show_progress=not quiet)
+        result = _run_one(sc, str(scenario), partial, show_progress=not quiet)
+        if plot:
+            from .plots import overview_png
+
+            overview_png(partial, result.bus.first_day)
     except KeyboardInterrupt:
         _console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/")
         return 130
+    summary = result.summary
     if out_dir.exists():
         shutil.rmtree(out_dir)
     partial.rename(out_dir)
     if not quiet:
         _console().print(summary_table(summary, f"{sc.name}  ({scenario})"))
-    _console().print(f"wrote {out_dir}/timeseries.parquet, events.parquet, summary.json")
+    written = "timeseries.parquet, events.parquet, summary.json" + (", overview.png" if plot else "")
+    _console().print(f"wrote {out_dir}/{written}")
     return 0
 
 
@@ -120,7 +127,7 @@ def check(
         table.add_column(col, justify="right" if col not in ("scenario", "policy", "result") else "left")
     failed = 0
     for path, sc in loaded:
-        s = _run_one(sc, str(path), None, show_progress=sys.stderr.isatty())
+        s = _run_one(sc, str(path), None, show_progress=sys.stderr.isatty()).summary
         ok = bool(s["energy_positive"] and s["min_soc"] > min_soc)
         failed += not ok
         table.add_row(str(path), s["policy"], f"{s['sim_days']:.1f}", f"{s['min_soc']:.3f}",

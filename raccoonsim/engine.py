@@ -117,6 +117,7 @@ class PowerBus:
         self.settle_from_w = 0.0
         self.settle_t_s = -math.inf
         self._day: DayField | None = None
+        self.first_day: DayField | None = None
         self._cols: dict[str, np.ndarray] = {}
         self._row = _Row()
         self.last_pv_w = 0.0
@@ -124,6 +125,8 @@ class PowerBus:
     # ---- the day's field and columns ------------------------------------------------
     def _load_day(self, day: int) -> None:
         self._day = self.field.day(day)
+        if day == 0:
+            self.first_day = self._day  # kept for the overview figure
         n = self._day.n_steps
         self._cols = {name: np.zeros(n) for name in (
             "t_s", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",

@@ -27,8 +27,9 @@ def _one_line_error(err: str, *needles: str) -> None:
 def test_run_writes_outputs(tmp_path, capsys):
     out = tmp_path / "cc"
     assert main(["run", DEFAULT, "--out", str(out), "--days", "2", "-q"]) == 0
-    for name in ("timeseries.parquet", "events.parquet", "summary.json"):
+    for name in ("timeseries.parquet", "events.parquet", "summary.json", "overview.png"):
         assert (out / name).is_file()
+    assert (out / "overview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (tmp_path / "cc.partial").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sim_days"] == pytest.approx(2.0)
@@ -37,15 +38,16 @@ def test_run_writes_outputs(tmp_path, capsys):
 
 def test_run_set_overrides_reach_the_run(tmp_path):
     out = tmp_path / "st"
-    assert main(["run", DEFAULT, "--out", str(out), "--days", "1", "-q",
+    assert main(["run", DEFAULT, "--out", str(out), "--days", "1", "-q", "--no-plot",
                  "--set", "policy.kind=stationary", "--set", "battery.capacity_ah=3.5"]) == 0
+    assert not (out / "overview.png").exists()
     s = json.loads((out / "summary.json").read_text())
     assert s["policy"] == "stationary" and s["distance_m"] == 0.0
     assert s["provenance"]["scenario"]["battery"]["capacity_ah"] == 3.5
 
 
 def test_run_prints_a_summary_table(tmp_path, capsys):
-    assert main(["run", DEFAULT, "--out", str(tmp_path / "o"), "--days", "1"]) == 0
+    assert main(["run", DEFAULT, "--out", str(tmp_path / "o"), "--days", "1", "--no-plot"]) == 0
     out = capsys.readouterr().out
     assert "harvested" in out and "energy-positive" in out and "energy balance error" in out
 
@@ -138,7 +140,7 @@ def test_console_script_end_to_end(tmp_path):
     """The installed `raccoonsim` script, as a user runs it."""
     exe = Path(sys.executable).with_name("raccoonsim")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-c", "from raccoonsim.cli import entry; entry()"]
-    ok = subprocess.run(cmd + ["run", DEFAULT, "--days", "1", "-q", "--out", str(tmp_path / "o")],
+    ok = subprocess.run(cmd + ["run", DEFAULT, "--days", "1", "-q", "--no-plot", "--out", str(tmp_path / "o")],
                         capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "o" / "summary.json").is_file()

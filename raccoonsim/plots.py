@@ -1,0 +1,75 @@
+"""Figures a user would rather look at than read, saved as PNG with matplotlib.
+
+``overview_png`` draws, for one run:
+  1. the first day's power field ``pv_mpp_w[time, position]`` as a heatmap (log colour
+     scale: shade is tens of mW, sun flecks watts) with the robot's track over it;
+  2. the state of charge over the whole run, brownouts shaded;
+  3. energy per day: harvested against consumed (logic and motor).
+It reads the run's own Parquet output, so it works on any finished run directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .field import DayField
+
+
+def overview_png(out_dir: Path, field_day: DayField | None, path: Path | None = None) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    out_dir = Path(out_dir)
+    path = path or out_dir / "overview.png"
+    ts = pd.read_parquet(out_dir / "timeseries.parquet")
+    tz = ts["time"].dt.tz
+    step_h = float(ts["t_s"].diff().median()) / 3600.0 if len(ts) > 1 else 1.0
+    fig, axes = plt.subplots(3, 1, figsize=(10, 10), constrained_layout=True)
+
+    ax = axes[0]
+    if field_day is not None and field_day.n_steps > 0:
+        hours = (field_day.times - field_day.times[0].normalize()).total_seconds().to_numpy() / 3600.0
+        pv = np.maximum(field_day.pv_mpp_w, 1e-3)
+        mesh = ax.pcolormesh(hours, field_day.positions_m, pv.T, shading="auto", cmap="magma",
+                             norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
+        fig.colorbar(mesh, ax=ax, label="available MPP power [W]")
+        day_rows = ts.iloc[: field_day.n_steps]
+        ax.plot(hours[: len(day_rows)], day_rows["position_m"].to_numpy(), color="cyan", lw=1.2, label="robot")
+        ax.set_xlim(4, 21)
+        ax.legend(loc="upper right")
+    ax.set_xlabel(f"local time on day 1 [h] ({tz})")
+    ax.set_ylabel("position on the wire [m]")
+    ax.set_title("power field under the canopy, and where the robot was")
+
+    ax = axes[1]
+    ax.plot(ts["time"], ts["soc"], color="tab:green", lw=1)
+    dead = ~ts["alive"].to_numpy()
+    if dead.any():
+        ax.fill_between(ts["time"], 0, 1, where=dead, color="tab:red", alpha=0.25, step="post", label="brownout")
+        ax.legend(loc="upper right")
+    ax.set_ylim(0, 1.02)
+    ax.set_ylabel("state of charge")
+    ax.set_title("battery")
+
+    ax = axes[2]
+    day = ts["time"].dt.tz_convert(tz).dt.normalize()
+    daily = ts.assign(day=day).groupby("day")[["harvested_power_w", "load_power_w", "motor_power_w"]].sum() * step_h
+    x = np.arange(len(daily))
+    ax.bar(x - 0.2, daily["harvested_power_w"], width=0.4, label="harvested", color="tab:orange")
+    ax.bar(x + 0.2, daily["load_power_w"], width=0.4, label="logic", color="tab:blue")
+    ax.bar(x + 0.2, daily["motor_power_w"], width=0.4, bottom=daily["load_power_w"], label="motor", color="tab:purple")
+    ax.set_xticks(x[:: max(1, len(x) // 14)])
+    ax.set_xticklabels([d.strftime("%m-%d") for d in daily.index[:: max(1, len(x) // 14)]])
+    ax.set_ylabel("energy per day [Wh]")
+    ax.set_title("energy per day (consumed at the rails)")
+    ax.legend(loc="upper right")
+
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
