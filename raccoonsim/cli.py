@@ -75,6 +75,21 @@ def summary_table(summary: dict[str, Any], title: str) -> Table:
     return t
 
 
+RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png"}
+
+
+def _check_replaceable(d: Path) -> None:
+    """A directory a run may overwrite: absent, empty, or holding only a run's own files."""
+    if not d.exists():
+        return
+    if not d.is_dir():
+        raise ScenarioError(str(d), None, "--out exists and is not a directory")
+    foreign = sorted(p.name for p in d.iterdir() if p.name not in RUN_FILES)
+    if foreign:
+        raise ScenarioError(str(d), None, f"--out holds files that are not a raccoonsim run's "
+                                          f"(e.g. {foreign[0]!r}); choose another directory")
+
+
 @app.command()
 def run(
     scenario: Path = typer.Argument(..., help="Scenario YAML file."),
@@ -87,9 +102,9 @@ def run(
     """Simulate a scenario; write timeseries.parquet, events.parquet, summary.json and overview.png."""
     sc = load_scenario(scenario, set_, days=days)
     out_dir = out if out is not None else Path("out") / scenario.stem
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(str(out_dir), None, "--out exists and is not a directory")
     partial = out_dir.with_name(out_dir.name + ".partial")
+    for d in (out_dir, partial):  # only ever replace what an earlier run wrote
+        _check_replaceable(d)
     if partial.exists():
         shutil.rmtree(partial)
     try:

@@ -121,6 +121,21 @@ def test_bad_set_is_one_line_exit_2(setting, needle, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_run_replaces_an_earlier_run_but_never_foreign_files(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", DEFAULT, "--out", str(out), "--days", "1", "-q", "--no-plot"]) == 0
+    assert main(["run", DEFAULT, "--out", str(out), "--days", "2", "-q", "--no-plot"]) == 0  # replaced
+    assert len(pd.read_parquet(out / "timeseries.parquet")) == 2 * 1440
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "field-notes.txt").write_text("do not delete")
+    capsys.readouterr()
+    assert main(["run", DEFAULT, "--out", str(mine), "--days", "1", "-q"]) == 2
+    _one_line_error(capsys.readouterr().err, str(mine), "field-notes.txt")
+    assert (mine / "field-notes.txt").read_text() == "do not delete"
+    assert not (tmp_path / "mine.partial").exists()
+
+
 def test_days_errors_blame_the_flag(tmp_path, capsys):
     assert main(["run", DEFAULT, "--days", "0.0001", "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys.readouterr().err, "(from --days)", "simulation.duration_days")
