@@ -45,7 +45,7 @@ from .field import DayField, PowerField
 from .output import RunWriter, provenance
 from .scenario import Scenario
 
-EPS_S = 1e-9
+EPS_S = 1e-6  # [s] event-time round-off; simulated times stay below 3.2e8 s (ulp 6e-8 s)
 
 
 @dataclass
@@ -202,7 +202,7 @@ class PowerBus:
     # ---- readings -------------------------------------------------------------------------
     def tracked_w(self, t_s: float) -> float:
         """Settled MPPT panel power at the robot's position at time ``t_s``."""
-        k = min(int(t_s / self.step_s + EPS_S), self.n_total - 1)
+        k = min(int((t_s + EPS_S) // self.step_s), self.n_total - 1)
         row = self._row_field(k)
         pv = float(np.interp(self.position_at(t_s), self.field.positions_m, row))
         return self.mp.tracking_efficiency * pv
@@ -224,12 +224,16 @@ class PowerBus:
         led = self.ledger
         while self.t_s < t_end_s - EPS_S:
             t0 = self.t_s
-            k = int(t0 / step + EPS_S)
+            # times within EPS_S of a grid boundary are on it (float round-off of event
+            # times): a piece ending that close to a boundary is stretched onto it
+            k = int((t0 + EPS_S) // step)
             row_end = (k + 1) * step
             t1 = min(t_end_s, row_end)
             m = self.motion
-            if m is not None and t0 < m.t1_s - EPS_S < t1:
+            if m is not None and t0 + EPS_S < m.t1_s < t1 - EPS_S:
                 t1 = m.t1_s  # split the interval where the move ends
+            if row_end - t1 <= EPS_S:
+                t1 = row_end
             dt = t1 - t0
             x_mid = self.position_at(0.5 * (t0 + t1))
             available = float(np.interp(x_mid, positions, self._row_field(k)))
@@ -278,12 +282,12 @@ class PowerBus:
                 self.min_voltage_v = res.voltage_v
             self.t_s = t1
             if m is not None and t1 >= m.t1_s - EPS_S:
-                self._stop_motion(m.t1_s)
+                self._stop_motion(m.t1_s)  # arrived (a move ending within EPS_S of t1 ends here)
             if not self.alive and self.soc >= bp.restart_soc:
                 self.alive = True
                 self.state_label = "restart"
                 self.events.append(_event_row(t1, "restart", self))
-            if t1 >= row_end - EPS_S:
+            if t1 == row_end:
                 self._finish_row(k)
 
 

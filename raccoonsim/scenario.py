@@ -37,9 +37,11 @@ class _Section(BaseModel):
 
 
 class Site(_Section):
-    latitude_deg: float = _f(33.574, "deg", "Crystal Cove State Park, CA (the paper's field site, UC Irvine)",
+    """Where the robot is: the sun's geometry follows from it."""
+
+    latitude_deg: float = _f(33.574, "deg", "the issue: Crystal Cove, CA (near the paper's UC Irvine group)",
                              "Latitude, north positive.", ge=-90, le=90)
-    longitude_deg: float = _f(-117.840, "deg", "Crystal Cove State Park, CA",
+    longitude_deg: float = _f(-117.840, "deg", "the issue: Crystal Cove, CA",
                               "Longitude, east positive.", ge=-180, le=180)
     altitude_m: float = _f(50.0, "m", "assumption: coastal terrace",
                            "Altitude above sea level (clear-sky air mass and pressure).", ge=-500, le=9000)
@@ -57,6 +59,8 @@ class Site(_Section):
 
 
 class Simulation(_Section):
+    """When, for how long, and on which grid the environment is computed."""
+
     start: str = _f("2025-06-01", "local date/time", "the issue: 1 June",
                     "Start of the run, local time at the site (ISO date or date-time).")
     duration_days: float = _f(28.0, "d", "the issue: a 28-day deployment",
@@ -90,6 +94,8 @@ class Simulation(_Section):
 
 
 class Weather(_Section):
+    """The sky over the site and the air around the panel."""
+
     model: Literal["clearsky"] = _f("clearsky", "-", "first version: clear sky only",
                                     "Sky model. `clearsky`: pvlib's Ineichen clear sky.")
     linke_turbidity: float = _f(3.0, "-", "assumption: typical coastal summer value (Remund et al. 2003 maps: 2.5-3.5)",
@@ -103,6 +109,8 @@ class Weather(_Section):
 
 
 class Wire(_Section):
+    """The wire between two trees: a straight line from anchor A to anchor B."""
+
     length_m: float = _f(30.0, "m", "the issue: a 30 m wire",
                          "Length of the wire between its anchors A (x = 0) and B (x = length).", gt=0, le=1000)
     azimuth_deg: float = _f(90.0, "deg", "assumption: east-west, the sun's shade moves along the wire",
@@ -115,9 +123,11 @@ class Wire(_Section):
 
 
 class Canopy(_Section):
+    """The trees that shade the wire."""
+
     source: Literal["none", "synthetic"] = _f("synthetic", "-", "-",
                                               "`none`: open sky. `synthetic`: a canopy raster generated from the seed.")
-    n_trees: int = _f(14, "-", "assumption: a loose stand around a 30 m wire",
+    n_trees: int = _f(30, "-", "assumption: a closed stand (sky view 0.1-0.5 along a 30 m wire)",
                       "Number of trees in the synthetic stand.", ge=0, le=2000)
     tree_height_min_m: float = _f(14.0, "m", "assumption: coast live oak / sycamore stand",
                                   "Smallest tree height.", gt=0, le=120)
@@ -133,7 +143,7 @@ class Canopy(_Section):
                          "The raster and the stand extend this far beyond each end of the wire.", ge=0, le=500)
     cell_size_m: float = _f(0.5, "m", "assumption: LiDAR canopy height models are 0.5-1 m",
                             "Raster cell size.", gt=0.05, le=10)
-    leaf_area_density_m2_m3: float = _f(0.8, "m2/m3", "assumption: oak crowns 0.5-1.5 (Leaf area density surveys)",
+    leaf_area_density_m2_m3: float = _f(1.0, "m2/m3", "assumption: dense broadleaf crowns, LAD 0.5-1.5 m2/m3",
                                         "One-sided leaf area per crown volume.", ge=0, le=10)
     extinction_coefficient: float = _f(0.5, "-", "Campbell & Norman (1998): spherical leaf angle distribution, G = 0.5",
                                        "Leaf projection (G) function in Beer-Lambert attenuation "
@@ -141,6 +151,8 @@ class Canopy(_Section):
 
 
 class Panel(_Section):
+    """The robot's solar panel."""
+
     peak_power_w: float = _f(2.0, "W", "assumption: a small 6 V panel; gives the paper's ~0.07 W in shade",
                              "MPP power at STC (1000 W/m2, 25 degC cell).", gt=0, le=1000)
     gamma_per_c: float = _f(-0.004, "1/degC", "typical crystalline silicon datasheet value",
@@ -151,6 +163,8 @@ class Panel(_Section):
 
 
 class Mppt(_Section):
+    """The MPPT charger between the panel and the battery."""
+
     model: Literal["ideal"] = _f("ideal", "-", "first version",
                                  "`ideal`: a fixed tracking efficiency and a settling time.")
     tracking_efficiency: float = _f(0.98, "-", "assumption: P&O steady-state tracking 97-99 % (Femia et al. 2005)",
@@ -163,6 +177,8 @@ class Mppt(_Section):
 
 
 class Converters(_Section):
+    """The DC-DC converters from the battery to the motor and logic rails."""
+
     boost_efficiency: float = _f(0.90, "-", PAPER + ": ~90 % average", "Boost (battery to 12 V, H-bridge) efficiency.",
                                  gt=0, le=1)
     boost_output_v: float = _f(12.0, "V", PAPER, "Boost output voltage for the motor driver.", gt=0, le=60)
@@ -172,6 +188,8 @@ class Converters(_Section):
 
 
 class Battery(_Section):
+    """The 2-cell battery pack."""
+
     capacity_ah: float = _f(2.0, "Ah", "assumption: a 2S pack of 18650-class cells",
                             "Usable charge between SOC 0 (4.0 V) and SOC 1 (8.2 V).", gt=0, le=1000)
     initial_soc: float = _f(0.8, "-", "assumption: charged before the climb", "State of charge at the start.",
@@ -188,11 +206,15 @@ class Battery(_Section):
 
 
 class Loads(_Section):
+    """What the electronics draw."""
+
     logic_w: float = _f(0.12, "W", "assumption: MCU mostly sleeping, two INA219, radio off (average)",
                         "Average power of the logic at the 5 V rail, drawn whenever the robot is alive.", ge=0, le=100)
 
 
 class Robot(_Section):
+    """The robot's mechanics on the wire."""
+
     mass_kg: float = _f(1.5, "kg", "assumption: a RaccoonBot-sized robot", "Robot mass.", gt=0, le=100)
     speed_m_s: float = _f(1.0 / 60.0, "m/s", PAPER + ": 1 m/min, held by a PID loop",
                           "Cruise speed along the wire.", gt=0, le=5)
@@ -205,10 +227,12 @@ class Robot(_Section):
     motor_efficiency: float = _f(0.6, "-", "assumption: small brushed DC gearmotor", "Motor efficiency.", gt=0, le=1)
     motor_no_load_w: float = _f(0.4, "W", "assumption: ~35 mA no-load current at 12 V",
                                 "Electrical power the motor draws while turning, beyond the load's.", ge=0, le=100)
-    start_m: float = _f(4.0, "m", "assumption", "Position on the wire at the start of the run (from anchor A).", ge=0)
+    start_m: float = _f(1.0, "m", "assumption: installed near anchor A", "Position on the wire at the start of the run (from anchor A).", ge=0)
 
 
 class Policy(_Section):
+    """Where on the wire the robot goes, and when: the solar-tracking policy."""
+
     kind: Literal["paper_sts", "stationary"] = _f("paper_sts", "-", PAPER,
                                                   "`paper_sts`: the paper's solar-tracking algorithm. "
                                                   "`stationary`: never moves.")
@@ -450,7 +474,7 @@ def scenario_docs_markdown() -> str:
         sub = _field_model(Scenario, name)
         if sub is None:
             continue
-        lines += ["", f"## `{name}`", "", (sub.__doc__ or "").strip() if sub.__doc__ else "",
+        lines += ["", f"## `{name}`", "", (sub.__doc__ or "").strip(), "",
                   "| key | meaning | unit | default | range | source |", "|---|---|---|---|---|---|"]
         for key, info in sub.model_fields.items():
             extra = info.json_schema_extra or {}

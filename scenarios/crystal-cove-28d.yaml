@@ -81,7 +81,7 @@ loads:
 
 robot:
   mass_kg: 1.5
-  speed_m_s: 0.0166666667   # the paper: 1 m/min, held by a PID loop
+  speed_m_s: 0.016666666666666666  # the paper: 1 m/min (1/60 m/s), held by a PID loop
   friction_coefficient: 0.05
   gear_ratio: 28            # the paper: 28:1 worm gear, self-locking
   gear_efficiency: 0.35     # self-locking worms are below 50 % efficient

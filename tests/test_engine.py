@@ -164,3 +164,19 @@ def test_a_reading_before_the_mppt_settles_sees_the_old_power(tmp_path):
     ev2 = pd.read_parquet(tmp_path / "s" / "events.parquet")
     ev2 = ev2[ev2["decision"].isin(["search_start", "new_best", "reverse", "keep"])]
     assert ev2["measured_w"].iloc[:4].nunique() > 1
+
+
+@pytest.mark.parametrize("speed, step, seed", [(1 / 60, 60, 1), (1 / 7, 45, 2), (0.0123, 90, 3), (1 / 3, 30, 4)])
+def test_every_grid_row_is_written_once_whatever_the_event_times(speed, step, seed, tmp_path):
+    # moves whose durations are not whole steps put events a hair off the grid boundaries;
+    # every row must still be integrated exactly once
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", [
+        f"robot.speed_m_s={speed!r}", f"simulation.step_s={step}", f"seed={seed}", "simulation.duration_days=3"])
+    s = raccoonsim.run(sc, out_dir=tmp_path / "r").summary
+    ts = pd.read_parquet(tmp_path / "r" / "timeseries.parquet")
+    n = 3 * 86400 // step
+    assert len(ts) == n
+    assert np.array_equal(ts["t_s"].to_numpy(), np.arange(n) * float(step))
+    assert ts["state"].notna().all() and (ts["battery_voltage_v"] > 0).all()
+    assert s["distance_m"] > 0
+    assert abs(s["energy_balance_error_wh"]) <= 1e-3 * s["harvested_wh"]
