@@ -10,7 +10,9 @@ Exit codes: 0 ok; 1 ``check`` found a scenario that is not energy-positive; 2 ba
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Optional
@@ -75,6 +77,24 @@ def summary_table(summary: dict[str, Any], title: str) -> Table:
     return t
 
 
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM (a CI runner or a batch system stopping the job) ends a run like Ctrl-C does."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
 RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png"}
 
 
@@ -108,11 +128,12 @@ def run(
     if partial.exists():
         shutil.rmtree(partial)
     try:
-        result = _run_one(sc, str(scenario), partial, show_progress=not quiet)
-        if plot:
-            from .plots import overview_png
+        with _terminate_as_interrupt():
+            result = _run_one(sc, str(scenario), partial, show_progress=not quiet)
+            if plot:
+                from .plots import overview_png
 
-            overview_png(partial, result.bus.first_day)
+                overview_png(partial, result.bus.first_day)
     except KeyboardInterrupt:
         _console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/")
         return 130

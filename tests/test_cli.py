@@ -164,3 +164,42 @@ def test_console_script_end_to_end(tmp_path):
     assert bad.returncode == 2
     _one_line_error(bad.stderr, "battery.v_min")
     assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_killed_long_run_keeps_the_days_already_simulated(sig, tmp_path):
+    """A real process, stopped mid-run: exit 130, no DIR/, and DIR.partial/ readable."""
+    import signal
+    import time
+
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "long"
+    partial = tmp_path / "long.partial"
+    code = "from raccoonsim.cli import entry; entry()"
+    proc = subprocess.Popen([sys.executable, "-c", code, "run", DEFAULT, "--days", "365", "-q", "--no-plot",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        # wait until a few days have been written (row groups of 1440 rows -> file grows)
+        while time.monotonic() < deadline:
+            f = partial / "timeseries.parquet"
+            if f.exists() and f.stat().st_size > 200_000:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not out.exists()
+    ts = pq.ParquetFile(partial / "timeseries.parquet")
+    days = ts.metadata.num_row_groups
+    assert 1 <= days < 365
+    assert ts.metadata.num_rows == days * 1440
+    summary = json.loads((partial / "summary.json").read_text())
+    assert summary["complete"] is False
+    assert summary["sim_days"] >= days
