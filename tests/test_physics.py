@@ -727,3 +727,42 @@ def test_step_energy_balance_error_is_second_order(bp):
     e1, e2 = rel_err(3600.0), rel_err(1800.0)
     assert e1 < 1e-4
     assert 3.0 < e1 / e2 < 5.0
+
+
+# ---- analytic checks of the canopy against a uniform slab of foliage ------------------------
+def _slab(base_m=10.0, top_m=12.0, half_width_m=400.0, cell_m=1.0, lad=1.0, g=0.5):
+    n = int(2 * half_width_m / cell_m)
+    from raccoonsim.canopy import CanopyRaster
+
+    return CanopyRaster(x0_m=-half_width_m, y0_m=-half_width_m, cell_size_m=cell_m,
+                        top_m=np.full((n, n), top_m), base_m=np.full((n, n), base_m),
+                        leaf_area_density_m2_m3=lad, extinction_coefficient=g)
+
+
+@pytest.mark.parametrize("elevation_deg", [90.0, 60.0, 30.0, 15.0])
+def test_beam_through_a_slab_follows_beer_lambert_with_the_slant_path(elevation_deg):
+    from raccoonsim.canopy import beam_transmittance
+
+    # a 2 m thick slab 2 m above the point: path = 2 / sin(el); tau = G * LAD * path
+    raster = _slab()
+    pts = np.array([[0.0, 0.0, 8.0]])
+    t = beam_transmittance(raster, pts, np.array([135.0]), np.array([elevation_deg]))[0, 0]
+    path = 2.0 / np.sin(np.radians(elevation_deg))
+    # the ray march counts half-cell (0.5 m) samples: path known to within one sample
+    lo, hi = np.exp(-0.5 * (path + 0.5)), np.exp(-0.5 * max(path - 0.5, 0.0))
+    assert lo <= t <= hi
+
+
+def test_sky_view_under_a_slab_matches_the_exponential_integral():
+    from scipy.special import expn
+
+    from raccoonsim.canopy import sky_view_fraction
+
+    # cosine-weighted transmittance of an isotropic sky through a slab of optical depth tau:
+    # (1/pi) * int exp(-tau / cos t) cos t dOmega = 2 * E3(tau)   (Chandrasekhar 1960, ch. 1)
+    raster = _slab(lad=1.0, g=0.5)  # tau = 0.5 * 1.0 * 2 m = 1.0  -> 2 E3(1) = 0.2194
+    pts = np.array([[0.0, 0.0, 8.0]])
+    fine = sky_view_fraction(raster, pts, n_zenith=32, n_azimuth=16)[0]
+    assert fine == pytest.approx(2 * expn(3, 1.0), rel=0.02)
+    default = sky_view_fraction(raster, pts)[0]  # the engine's 8 x 24 sampling
+    assert default == pytest.approx(2 * expn(3, 1.0), rel=0.06)
