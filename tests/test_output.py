@@ -50,6 +50,14 @@ def test_events_one_row_per_decision(sts_run):
     assert 2.25 in set(ev.loc[ev["decision"] == "search_start", "step_m"].round(6))
 
 
+def test_events_trace_the_whole_path(sts_run):
+    # every move ends in a decision row, so the decision positions add up to the distance
+    # the power bus integrated on its own
+    _, res = sts_run
+    ev = pd.read_parquet(res.out_dir / "events.parquet")
+    assert ev["position_m"].diff().abs().sum() == pytest.approx(res.summary["distance_m"], rel=1e-9)
+
+
 def test_provenance_in_parquet_and_summary(sts_run):
     sc, res = sts_run
     for name in ("timeseries.parquet", "events.parquet"):
