@@ -9,7 +9,8 @@ Public API::
 
 from ._version import __version__
 from .errors import ScenarioError
-from .scenario import Scenario, load_scenario
+from .loading import load_scenario
+from .scenario import Scenario
 
 
 def run(scenario, out_dir=None, progress=None, source=None):

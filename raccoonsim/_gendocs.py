@@ -1,8 +1,64 @@
-"""Regenerate docs/scenario.md: ``python -m raccoonsim._gendocs > docs/scenario.md``."""
+"""docs/scenario.md, generated from the schema: ``python -m raccoonsim._gendocs > docs/scenario.md``."""
+
+from __future__ import annotations
 
 import sys
+from typing import Any, Literal, get_args, get_origin
 
-from .scenario import scenario_docs_markdown
+from .scenario import Scenario, _field_model
+
+def scenario_docs_markdown() -> str:
+    """Markdown reference of every key, generated from the models (docs/scenario.md)."""
+    lines = [
+        "# Scenario reference",
+        "",
+        "Generated from `raccoonsim/scenario.py` by `python -m raccoonsim._gendocs > docs/scenario.md`;",
+        "a test fails when the two differ. Every section is optional and every key has a default;",
+        "unknown keys are errors. Any key can be overridden on the command line with",
+        "`--set section.key=value` (the value is parsed as YAML and validated like the file).",
+        "",
+        "Sources: **paper** is the seed paper (RaccoonBot, Mendez-Flores et al.); **assumption** gives",
+        "the reason for a value the paper does not state.",
+        "",
+    ]
+
+    def rng(info: Any) -> str:
+        parts = []
+        for m in info.metadata:
+            for attr, sym in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
+                v = getattr(m, attr, None)
+                if v is not None:
+                    parts.append(f"{sym} {v:g}" if isinstance(v, (int, float)) else f"{sym} {v}")
+        ann = info.annotation
+        if get_origin(ann) is Literal:
+            parts.append(" \\| ".join(f"`{a}`" for a in get_args(ann)))
+        return ", ".join(parts) or "-"
+
+    def default(info: Any) -> str:
+        v = info.default
+        if isinstance(v, float):
+            return f"`{v:.6g}`"
+        return f"`{v}`"
+
+    top = [(n, i) for n, i in Scenario.model_fields.items() if _field_model(Scenario, n) is None]
+    lines += ["## top level", "", "| key | meaning | unit | default | range | source |",
+              "|---|---|---|---|---|---|"]
+    for name, info in top:
+        extra = info.json_schema_extra or {}
+        lines.append(f"| `{name}` | {info.description} | {extra.get('unit', '-')} | {default(info)} | "
+                     f"{rng(info)} | {extra.get('source', '-')} |")
+    for name in Scenario.model_fields:
+        sub = _field_model(Scenario, name)
+        if sub is None:
+            continue
+        lines += ["", f"## `{name}`", "", (sub.__doc__ or "").strip(), "",
+                  "| key | meaning | unit | default | range | source |", "|---|---|---|---|---|---|"]
+        for key, info in sub.model_fields.items():
+            extra = info.json_schema_extra or {}
+            lines.append(f"| `{name}.{key}` | {info.description} | {extra.get('unit', '-')} | "
+                         f"{default(info)} | {rng(info)} | {extra.get('source', '-')} |")
+    return "\n".join(line for line in lines) + "\n"
+
 
 if __name__ == "__main__":
     sys.stdout.write(scenario_docs_markdown())

@@ -24,7 +24,8 @@ from rich.table import Table
 
 from . import __version__
 from .errors import ScenarioError
-from .scenario import Scenario, load_scenario
+from .loading import load_scenario
+from .scenario import Scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Energy autonomy of solar-powered wire-traversing robots under tree canopies.")

@@ -5,23 +5,17 @@ One pydantic model per YAML section, ``extra="forbid"`` everywhere, units in the
 ``json_schema_extra``; ``docs/scenario.md`` is generated from these models
 (``python -m raccoonsim._gendocs > docs/scenario.md``) and a test keeps the two in step.
 
-Loading: :func:`load_scenario` reads YAML, applies ``--set dotted.key=value`` overrides
-(values parsed as YAML) and validates; every failure is a :class:`ScenarioError` naming the
-file (or ``--set``) and the dotted key path.
+Loading (YAML, ``--set`` overrides, one-line errors) is in :mod:`raccoonsim.loading`.
 """
 
 from __future__ import annotations
 
-import copy
-from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 import pandas as pd
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from .errors import ScenarioError
 
 PAPER = "paper"
 
@@ -308,7 +302,7 @@ def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     return bad
 
 
-# ---- loading -----------------------------------------------------------------------------
+# ---- schema walking ------------------------------------------------------------------------
 def _field_model(model: type[BaseModel], name: str) -> type[BaseModel] | None:
     ann = model.model_fields[name].annotation
     if isinstance(ann, type) and issubclass(ann, BaseModel):
@@ -317,168 +311,3 @@ def _field_model(model: type[BaseModel], name: str) -> type[BaseModel] | None:
         if isinstance(a, type) and issubclass(a, BaseModel):
             return a
     return None
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """``"battery.capacity_ah=4"`` -> ``("battery.capacity_ah", 4)``; value parsed as YAML."""
-    if "=" not in text:
-        raise ScenarioError("--set", text, "expected dotted.key=value")
-    key, _, raw = text.partition("=")
-    key = key.strip()
-    if not key or any(not part for part in key.split(".")):
-        raise ScenarioError("--set", text, "expected dotted.key=value")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else None
-    except yaml.YAMLError as exc:
-        raise ScenarioError("--set", key, f"value is not valid YAML ({exc.__class__.__name__})") from None
-    return key, value
-
-
-def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
-    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"``, refusing paths the schema lacks."""
-    model: type[BaseModel] | None = Scenario
-    node = data
-    parts = key.split(".")
-    for depth, part in enumerate(parts):
-        if model is None or part not in model.model_fields:
-            raise ScenarioError("--set", key, "unknown key")
-        last = depth == len(parts) - 1
-        if last:
-            node[part] = value
-            return
-        model = _field_model(model, part)
-        child = node.get(part)
-        if child is None:
-            child = node[part] = {}
-        if not isinstance(child, dict):
-            raise ScenarioError("--set", key, f"{'.'.join(parts[:depth + 1])} is not a section")
-        node = child
-
-
-def _validation_error(source: str, exc: ValidationError) -> ScenarioError:
-    err = exc.errors(include_url=False)[0]
-    key = ".".join(str(p) for p in err["loc"]) or None
-    msg = err["msg"]
-    if err["type"] == "extra_forbidden":
-        msg = "unknown key"
-    elif err["type"] == "literal_error":
-        msg = f"{msg} (got {err.get('input')!r})"
-    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
-        msg = f"{msg} (got {err['input']!r})"
-    return ScenarioError(source, key, msg)
-
-
-def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ScenarioError(source, None, "a scenario must be a YAML mapping of sections")
-    try:
-        sc = Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise _validation_error(source, exc) from None
-    bad = _cross_checks(sc)
-    if bad:
-        raise ScenarioError(source, bad[0][0], bad[0][1])
-    return sc
-
-
-def read_yaml(path: str | Path) -> dict[str, Any]:
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(str(path), None, "no such file") from None
-    except IsADirectoryError:
-        raise ScenarioError(str(path), None, "is a directory, not a scenario file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ScenarioError(str(path), None, f"invalid YAML{where}: {problem}") from None
-    if data is None:
-        raise ScenarioError(str(path), None, "the file is empty")
-    if not isinstance(data, dict):
-        raise ScenarioError(str(path), None, "a scenario must be a YAML mapping of sections")
-    return data
-
-
-def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
-                  days: float | None = None) -> Scenario:
-    """Read, override, validate. ``days`` is the CLI's ``--days`` shortcut."""
-    data = copy.deepcopy(read_yaml(path))
-    set_keys: list[tuple[str, str]] = []
-    for text in overrides:
-        key, value = parse_override(text)
-        apply_override(data, key, value)
-        set_keys.append((key, "--set"))
-    if days is not None:
-        apply_override(data, "simulation.duration_days", days)
-        set_keys.append(("simulation.duration_days", "--days"))
-    try:
-        return scenario_from_dict(data, source=str(path))
-    except ScenarioError as exc:
-        # blame the command line when the bad value came from it
-        for k, flag in reversed(set_keys):  # the last override of a key is the one in force
-            if exc.key and (exc.key == k or exc.key.startswith(k + ".")):
-                raise ScenarioError(f"{path} (from {flag})", exc.key, exc.message) from None
-        raise
-
-
-# ---- docs ----------------------------------------------------------------------------------
-def scenario_docs_markdown() -> str:
-    """Markdown reference of every key, generated from the models (docs/scenario.md)."""
-    lines = [
-        "# Scenario reference",
-        "",
-        "Generated from `raccoonsim/scenario.py` by `python -m raccoonsim._gendocs > docs/scenario.md`;",
-        "a test fails when the two differ. Every section is optional and every key has a default;",
-        "unknown keys are errors. Any key can be overridden on the command line with",
-        "`--set section.key=value` (the value is parsed as YAML and validated like the file).",
-        "",
-        "Sources: **paper** is the seed paper (RaccoonBot, Mendez-Flores et al.); **assumption** gives",
-        "the reason for a value the paper does not state.",
-        "",
-    ]
-
-    def rng(info: Any) -> str:
-        parts = []
-        for m in info.metadata:
-            for attr, sym in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
-                v = getattr(m, attr, None)
-                if v is not None:
-                    parts.append(f"{sym} {v:g}" if isinstance(v, (int, float)) else f"{sym} {v}")
-        ann = info.annotation
-        if get_origin(ann) is Literal:
-            parts.append(" \\| ".join(f"`{a}`" for a in get_args(ann)))
-        return ", ".join(parts) or "-"
-
-    def default(info: Any) -> str:
-        v = info.default
-        if isinstance(v, float):
-            return f"`{v:.6g}`"
-        return f"`{v}`"
-
-    top = [(n, i) for n, i in Scenario.model_fields.items() if _field_model(Scenario, n) is None]
-    lines += ["## top level", "", "| key | meaning | unit | default | range | source |",
-              "|---|---|---|---|---|---|"]
-    for name, info in top:
-        extra = info.json_schema_extra or {}
-        lines.append(f"| `{name}` | {info.description} | {extra.get('unit', '-')} | {default(info)} | "
-                     f"{rng(info)} | {extra.get('source', '-')} |")
-    for name in Scenario.model_fields:
-        sub = _field_model(Scenario, name)
-        if sub is None:
-            continue
-        lines += ["", f"## `{name}`", "", (sub.__doc__ or "").strip(), "",
-                  "| key | meaning | unit | default | range | source |", "|---|---|---|---|---|---|"]
-        for key, info in sub.model_fields.items():
-            extra = info.json_schema_extra or {}
-            lines.append(f"| `{name}.{key}` | {info.description} | {extra.get('unit', '-')} | "
-                         f"{default(info)} | {rng(info)} | {extra.get('source', '-')} |")
-    return "\n".join(line for line in lines) + "\n"
-

@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 from raccoonsim.errors import ScenarioError
-from raccoonsim.scenario import Scenario, _field_model, load_scenario, parse_override, scenario_docs_markdown
+from raccoonsim._gendocs import scenario_docs_markdown
+from raccoonsim.loading import load_scenario, parse_override
+from raccoonsim.scenario import Scenario, _field_model
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,0 +1,284 @@
+"""The power bus: energy flows between decisions, integrated lazily on the environment grid.
+
+No SimPy here (the engine owns time and calls :meth:`PowerBus.advance`). ``advance(t)`` walks
+the grid intervals up to ``t``, splitting an interval where a move ends. Per piece: available
+MPP power where the robot is (the day's field, interpolated in position), MPPT tracking and
+charger efficiency, loads through their converters, and one battery step (a Python step per
+grid interval, never per second). A charge the pack refuses (CC/CV/full) curtails the harvest;
+a discharge it cannot meet (v_min, SOC 0) is a brownout that sheds every load until SOC is back
+above ``battery.restart_soc``. Sign convention (see battery.py): positive battery power charges.
+
+Energy accounting (whole run): harvested = consumed + charger loss + converter losses +
+battery loss + delta stored. Each term is accumulated on its own in :class:`Ledger`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from . import battery as bat
+from . import converters as conv
+from . import mppt as mppt_mod
+from . import sts
+from .field import DayField, PowerField
+from .scenario import Scenario
+
+EPS_S = 1e-6  # [s] event-time round-off; simulated times stay below 3.2e8 s (ulp 6e-8 s)
+
+
+@dataclass
+class Ledger:
+    """Energy totals over the run, in joules."""
+
+    available_j: float = 0.0
+    harvested_j: float = 0.0
+    charger_loss_j: float = 0.0
+    logic_j: float = 0.0
+    motor_j: float = 0.0
+    converter_loss_j: float = 0.0
+    battery_loss_j: float = 0.0
+    battery_in_j: float = 0.0  # terminal energy, positive charges
+    curtailed_j: float = 0.0
+
+
+@dataclass
+class _Motion:
+    t0_s: float
+    x0_m: float
+    velocity_m_s: float  # signed
+    t1_s: float
+    motor_w: float
+    x1_m: float  # the target, returned exactly on arrival (no round-off past the wire's end)
+
+
+@dataclass
+class _Row:
+    """Accumulators for the grid interval being integrated."""
+
+    e_pv: float = 0.0
+    e_harv: float = 0.0
+    e_load: float = 0.0
+    e_motor: float = 0.0
+    e_batt: float = 0.0
+    v_min: float = math.inf
+
+
+class PowerBus:
+    def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None]):
+        self.sc = sc
+        self.field = pfield
+        self.on_day = on_day
+        self.step_s = sc.simulation.step_s
+        self.spd = pfield.steps_per_day
+        self.end_s = pfield.end_s
+        self.n_total = pfield.total_steps
+        self.bp = bat.BatteryParams.from_scenario(sc.battery)
+        self.mp = mppt_mod.MpptParams.from_scenario(sc.mppt)
+        self.boost, self.buck = conv.from_scenario(sc.converters)
+        self.logic_w = sc.loads.logic_w
+        self.soc = sc.battery.initial_soc
+        self.soc0 = self.soc
+        self.voltage_v = float(bat.ocv_v(self.soc, self.bp))
+        self.alive = True
+        self.t_s = 0.0
+        self.position_m = sc.robot.start_m
+        self.motion: _Motion | None = None
+        self.state_label = sts.State.STARTUP.value
+        self.ledger = Ledger()
+        self.min_soc = self.soc
+        self.min_voltage_v = self.voltage_v
+        self.brownouts = 0
+        self.brownout_s = 0.0
+        self.distance_m = 0.0
+        self.moving_s = 0.0
+        self.events: list[dict[str, Any]] = []
+        self.settle_from_w = 0.0
+        self.settle_t_s = -math.inf
+        self._day: DayField | None = None
+        self.first_day: DayField | None = None
+        self._cols: dict[str, np.ndarray] = {}
+        self._row = _Row()
+        self.last_pv_w = 0.0
+
+    # ---- the day's field and columns ------------------------------------------------
+    def _load_day(self, day: int) -> None:
+        self._day = self.field.day(day)
+        if day == 0:
+            self.first_day = self._day  # kept for the overview figure
+        n = self._day.n_steps
+        self._cols = {name: np.zeros(n) for name in (
+            "t_s", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",
+            "battery_power_w", "battery_voltage_v", "soc")}
+        self._cols["state"] = np.empty(n, dtype=object)
+        self._cols["alive"] = np.zeros(n, dtype=bool)
+
+    def _row_field(self, k: int) -> np.ndarray:
+        day = k // self.spd
+        if self._day is None or self._day.day != day:
+            self._load_day(day)
+        return self._day.pv_mpp_w[k - day * self.spd]
+
+    def _finish_row(self, k: int) -> None:
+        day = self._day
+        j = k - day.day * self.spd
+        r, dt, c = self._row, self.step_s, self._cols
+        c["t_s"][j] = k * dt
+        c["position_m"][j] = self.position_at(self.t_s)
+        c["pv_power_w"][j] = r.e_pv / dt
+        c["harvested_power_w"][j] = r.e_harv / dt
+        c["load_power_w"][j] = r.e_load / dt
+        c["motor_power_w"][j] = r.e_motor / dt
+        c["battery_power_w"][j] = r.e_batt / dt
+        c["battery_voltage_v"][j] = r.v_min if math.isfinite(r.v_min) else self.voltage_v
+        c["soc"][j] = self.soc
+        c["state"][j] = self.state_label
+        c["alive"][j] = self.alive
+        self._row = _Row()
+        if j == day.n_steps - 1:
+            c["time"] = day.times
+            events, self.events = self.events, []
+            self.on_day(day.day, c, events)
+
+    # ---- motion -------------------------------------------------------------------------
+    def position_at(self, t_s: float) -> float:
+        m = self.motion
+        if m is None:
+            return self.position_m
+        if t_s >= m.t1_s:
+            return m.x1_m
+        return m.x0_m + m.velocity_m_s * (max(t_s, m.t0_s) - m.t0_s)
+
+    def start_motion(self, target_m: float, motor_w: float, speed_m_s: float) -> float:
+        """Begin a move now; returns its duration (0 if already there or dead)."""
+        dx = target_m - self.position_m
+        if abs(dx) < 1e-12 or not self.alive:
+            return 0.0
+        dur = abs(dx) / speed_m_s
+        self.settle_from_w = self.measure(self.t_s)  # where the tracker is now, settled or not
+        self.motion = _Motion(self.t_s, self.position_m, math.copysign(speed_m_s, dx), self.t_s + dur, motor_w,
+                              float(target_m))
+        return dur
+
+    def _stop_motion(self, t_s: float) -> None:
+        m = self.motion
+        if m is None:
+            return
+        x = self.position_at(t_s)
+        self.distance_m += abs(x - m.x0_m)
+        self.moving_s += min(t_s, m.t1_s) - m.t0_s
+        self.position_m = x
+        self.motion = None
+        self.settle_t_s = t_s
+
+    def finish_motion(self) -> float:
+        m = self.motion
+        if m is not None:
+            self.advance(m.t1_s)
+            self._stop_motion(m.t1_s)
+        return self.position_m
+
+    # ---- readings -------------------------------------------------------------------------
+    def tracked_w(self, t_s: float) -> float:
+        """Settled MPPT panel power at the robot's position at time ``t_s``."""
+        k = min(int((t_s + EPS_S) // self.step_s), self.n_total - 1)
+        row = self._row_field(k)
+        pv = float(np.interp(self.position_at(t_s), self.field.positions_m, row))
+        return self.mp.tracking_efficiency * pv
+
+    def measure(self, t_s: float) -> float:
+        """The panel power a sensor reads now, unsettled if the MPPT has not caught up."""
+        settled = self.tracked_w(t_s)
+        return float(mppt_mod.unsettled_power_w(self.settle_from_w, settled, t_s - self.settle_t_s,
+                                                self.mp.settling_s))
+
+    # ---- integration -------------------------------------------------------------------
+    def advance(self, t_end_s: float) -> None:
+        """Integrate every energy flow from the bus's time up to ``t_end_s``."""
+        t_end_s = min(t_end_s, self.end_s)
+        step = self.step_s
+        positions = self.field.positions_m
+        bp, mp = self.bp, self.mp
+        eta_ch, eta_boost, eta_buck = mp.charger_efficiency, self.boost.efficiency, self.buck.efficiency
+        led = self.ledger
+        while self.t_s < t_end_s - EPS_S:
+            t0 = self.t_s
+            # times within EPS_S of a grid boundary are on it (float round-off of event
+            # times): a piece ending that close to a boundary is stretched onto it
+            k = int((t0 + EPS_S) // step)
+            row_end = (k + 1) * step
+            t1 = min(t_end_s, row_end)
+            m = self.motion
+            if m is not None and t0 + EPS_S < m.t1_s < t1 - EPS_S:
+                t1 = m.t1_s  # split the interval where the move ends
+            if row_end - t1 <= EPS_S:
+                t1 = row_end
+            dt = t1 - t0
+            x_mid = self.position_at(0.5 * (t0 + t1))
+            available = float(np.interp(x_mid, positions, self._row_field(k)))
+            moving = m is not None and t0 < m.t1_s - EPS_S
+            logic_out = self.logic_w if self.alive else 0.0
+            motor_out = m.motor_w if (moving and self.alive) else 0.0
+            load_in = logic_out / eta_buck + motor_out / eta_boost
+            panel = mp.tracking_efficiency * available
+            res = bat.step(self.soc, panel * eta_ch - load_in, dt, bp)
+            if not res.feasible:  # brownout: every load is shed from this piece on
+                self.alive = False
+                self.brownouts += 1
+                self.state_label = "brownout"
+                self._stop_motion(t0)
+                self.events.append(event_row(t0, "brownout", self))
+                logic_out = motor_out = load_in = 0.0
+                res = bat.step(self.soc, panel * eta_ch, dt, bp)
+            if res.limited:  # the pack refuses part of the charge: the MPPT backs off
+                new_panel = max(0.0, (res.power_w + load_in) / eta_ch)
+                led.curtailed_j += (panel - new_panel) * dt
+                panel = new_panel
+            self.soc = res.soc
+            self.voltage_v = res.voltage_v
+            if not self.alive:
+                self.brownout_s += dt
+            # ledger
+            led.available_j += available * dt
+            led.harvested_j += panel * dt
+            led.charger_loss_j += panel * (1.0 - eta_ch) * dt
+            led.logic_j += logic_out * dt
+            led.motor_j += motor_out * dt
+            led.converter_loss_j += (logic_out * (1.0 / eta_buck - 1.0) + motor_out * (1.0 / eta_boost - 1.0)) * dt
+            led.battery_loss_j += res.loss_w * dt
+            led.battery_in_j += res.power_w * dt
+            r = self._row
+            r.e_pv += available * dt
+            r.e_harv += panel * dt
+            r.e_load += logic_out * dt
+            r.e_motor += motor_out * dt
+            r.e_batt += res.power_w * dt
+            if res.voltage_v < r.v_min:
+                r.v_min = res.voltage_v
+            if self.soc < self.min_soc:
+                self.min_soc = self.soc
+            if res.voltage_v < self.min_voltage_v:
+                self.min_voltage_v = res.voltage_v
+            self.t_s = t1
+            if m is not None and t1 >= m.t1_s - EPS_S:
+                self._stop_motion(m.t1_s)  # arrived (a move ending within EPS_S of t1 ends here)
+            if not self.alive and self.soc >= bp.restart_soc:
+                self.alive = True
+                self.state_label = "restart"
+                self.events.append(event_row(t1, "restart", self))
+            if t1 == row_end:
+                self._finish_row(k)
+
+
+def event_row(t_s: float, decision: str, bus: PowerBus, d: sts.Decision | None = None) -> dict[str, Any]:
+    if d is not None:
+        row = d.as_row()
+    else:
+        row = {"decision": decision, "state": bus.state_label, "position_m": bus.position_m,
+               "measured_w": math.nan, "g_best_w": math.nan, "x_best_m": math.nan, "step_m": math.nan,
+               "inertia": math.nan}
+    row["t_s"] = t_s
+    return row

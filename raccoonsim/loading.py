@@ -1,0 +1,127 @@
+"""Loading a scenario: YAML, ``--set dotted.key=value`` overrides, validation, errors.
+
+:func:`load_scenario` reads YAML, applies overrides (values parsed as YAML, paths checked
+against the schema) and validates; every failure is a :class:`ScenarioError` naming the
+file (or the command-line flag) and the dotted key path, on one line.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from .errors import ScenarioError
+from .scenario import Scenario, _cross_checks, _field_model
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"battery.capacity_ah=4"`` -> ``("battery.capacity_ah", 4)``; value parsed as YAML."""
+    if "=" not in text:
+        raise ScenarioError("--set", text, "expected dotted.key=value")
+    key, _, raw = text.partition("=")
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ScenarioError("--set", text, "expected dotted.key=value")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ScenarioError("--set", key, f"value is not valid YAML ({exc.__class__.__name__})") from None
+    return key, value
+
+
+def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"``, refusing paths the schema lacks."""
+    model: type[BaseModel] | None = Scenario
+    node = data
+    parts = key.split(".")
+    for depth, part in enumerate(parts):
+        if model is None or part not in model.model_fields:
+            raise ScenarioError("--set", key, "unknown key")
+        last = depth == len(parts) - 1
+        if last:
+            node[part] = value
+            return
+        model = _field_model(model, part)
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ScenarioError("--set", key, f"{'.'.join(parts[:depth + 1])} is not a section")
+        node = child
+
+
+def _validation_error(source: str, exc: ValidationError) -> ScenarioError:
+    err = exc.errors(include_url=False)[0]
+    key = ".".join(str(p) for p in err["loc"]) or None
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "literal_error":
+        msg = f"{msg} (got {err.get('input')!r})"
+    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
+        msg = f"{msg} (got {err['input']!r})"
+    return ScenarioError(source, key, msg)
+
+
+def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(source, None, "a scenario must be a YAML mapping of sections")
+    try:
+        sc = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise _validation_error(source, exc) from None
+    bad = _cross_checks(sc)
+    if bad:
+        raise ScenarioError(source, bad[0][0], bad[0][1])
+    return sc
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(str(path), None, "no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(str(path), None, "is a directory, not a scenario file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ScenarioError(str(path), None, f"invalid YAML{where}: {problem}") from None
+    if data is None:
+        raise ScenarioError(str(path), None, "the file is empty")
+    if not isinstance(data, dict):
+        raise ScenarioError(str(path), None, "a scenario must be a YAML mapping of sections")
+    return data
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
+                  days: float | None = None) -> Scenario:
+    """Read, override, validate. ``days`` is the CLI's ``--days`` shortcut."""
+    data = copy.deepcopy(read_yaml(path))
+    set_keys: list[tuple[str, str]] = []
+    for text in overrides:
+        key, value = parse_override(text)
+        apply_override(data, key, value)
+        set_keys.append((key, "--set"))
+    if days is not None:
+        apply_override(data, "simulation.duration_days", days)
+        set_keys.append(("simulation.duration_days", "--days"))
+    try:
+        return scenario_from_dict(data, source=str(path))
+    except ScenarioError as exc:
+        # blame the command line when the bad value came from it
+        for k, flag in reversed(set_keys):  # the last override of a key is the one in force
+            if exc.key and (exc.key == k or exc.key.startswith(k + ".")):
+                raise ScenarioError(f"{path} (from {flag})", exc.key, exc.message) from None
+        raise
