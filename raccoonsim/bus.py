@@ -92,6 +92,7 @@ class PowerBus:
         self.min_soc = self.soc
         self.min_voltage_v = self.voltage_v
         self.brownouts = 0
+        self.boots = 0  # restarts after a brownout; the controller reboots its policy on a change
         self.brownout_s = 0.0
         self.distance_m = 0.0
         self.moving_s = 0.0
@@ -267,6 +268,7 @@ class PowerBus:
                 self._stop_motion(m.t1_s)  # arrived (a move ending within EPS_S of t1 ends here)
             if not self.alive and self.soc >= bp.restart_soc:
                 self.alive = True
+                self.boots += 1
                 self.state_label = "restart"
                 self.events.append(event_row(t1, "restart", self))
             if t1 == row_end:

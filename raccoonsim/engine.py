@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import pandas as pd
 import simpy
 
 from . import battery as bat
@@ -65,7 +66,7 @@ class Engine:
         def on_day(day: int, cols: dict, events: list) -> None:
             if writer is not None:
                 for ev in events:
-                    ev["time"] = self.field.start + _td(ev["t_s"])
+                    ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
                 writer.write_day(cols, events)
             if progress is not None:
                 progress(day + 1, n_days)
@@ -105,10 +106,11 @@ class Engine:
         while True:
             policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m)
             gen = policy.run()
+            boot = bus.boots
             result: Any = None
             while bus.alive:
                 bus.advance(env.now)
-                if not bus.alive:
+                if not bus.alive or bus.boots != boot:  # browned out (and maybe back): reboot
                     break
                 bus.state_label = policy.state.value
                 cmd = gen.send(result)
@@ -174,9 +176,3 @@ class Engine:
             "moving_s": bus.moving_s,
             "energy_positive": energy_positive,
         }
-
-
-def _td(seconds: float):
-    import pandas as pd
-
-    return pd.Timedelta(seconds=float(seconds))

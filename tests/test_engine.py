@@ -180,3 +180,30 @@ def test_every_grid_row_is_written_once_whatever_the_event_times(speed, step, se
     assert ts["state"].notna().all() and (ts["battery_voltage_v"] > 0).all()
     assert s["distance_m"] > 0
     assert abs(s["energy_balance_error_wh"]) <= 1e-3 * s["harvested_wh"]
+
+
+def test_each_restart_after_a_brownout_reboots_the_policy(tmp_path, monkeypatch):
+    from raccoonsim import sts
+
+    made = []
+    real = sts.make_policy
+
+    def counting(*args, **kw):
+        made.append(real(*args, **kw))
+        return made[-1]
+
+    monkeypatch.setattr(sts, "make_policy", counting)
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", [
+        "battery.capacity_ah=0.15", "battery.initial_soc=0.4", "simulation.duration_days=3"])
+    res = raccoonsim.run(sc, out_dir=tmp_path / "r")
+    ev = pd.read_parquet(tmp_path / "r" / "events.parquet")
+    restarts = int((ev["decision"] == "restart").sum())
+    assert restarts >= 1 and res.summary["brownouts"] >= 1
+    assert len(made) == 1 + restarts  # a fresh policy (initial conditions) per boot
+    # the first decision after each restart comes from a policy that starts from scratch
+    after = ev.index[ev["decision"] == "restart"]
+    for i in after:
+        nxt = ev.loc[i + 1:].iloc[0] if i + 1 in ev.index else None
+        if nxt is not None and nxt["decision"] not in ("brownout",):
+            assert nxt["step_m"] == pytest.approx(sc.policy.initial_step_m)
+            assert nxt["inertia"] == pytest.approx(sc.policy.initial_inertia)
