@@ -103,7 +103,6 @@ class PowerBus:
         self.first_day: DayField | None = None
         self._cols: dict[str, np.ndarray] = {}
         self._row = _Row()
-        self.last_pv_w = 0.0
 
     # ---- the day's field and columns ------------------------------------------------
     def _load_day(self, day: int) -> None:
@@ -120,6 +119,8 @@ class PowerBus:
     def _row_field(self, k: int) -> np.ndarray:
         day = k // self.spd
         if self._day is None or self._day.day != day:
+            if self._day is not None and (day != self._day.day + 1 or self._cols["state"][-1] is None):
+                raise RuntimeError(f"internal: day {day} requested before day {self._day.day} was written")
             self._load_day(day)
         return self._day.pv_mpp_w[k - day * self.spd]
 
