@@ -89,3 +89,19 @@ def test_interrupted_run_keeps_the_days_already_simulated(tmp_path):
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["complete"] is False
     assert summary["sim_days"] == pytest.approx(3.0, abs=1 / 1440)
+
+
+def test_every_column_key_and_decision_is_documented(sts_run, stationary_run):
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    _, res = sts_run
+    for name in ("timeseries.parquet", "events.parquet"):
+        for col in pq.read_schema(res.out_dir / name).names:
+            assert f"`{col}`" in doc, col
+    summary = json.loads((res.out_dir / "summary.json").read_text())
+    for key in summary:
+        assert f"`{key}`" in doc, key
+    for _, r in (sts_run, stationary_run):
+        for decision in set(pd.read_parquet(r.out_dir / "events.parquet")["decision"]):
+            assert f"`{decision}`" in doc, decision
