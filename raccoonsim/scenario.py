@@ -121,7 +121,7 @@ class Canopy(_Section):
 
     source: Literal["none", "synthetic"] = _f("synthetic", "-", "-",
                                               "`none`: open sky. `synthetic`: a canopy raster generated from the seed.")
-    n_trees: int = _f(30, "-", "assumption: a closed stand (sky view 0.1-0.5 along a 30 m wire)",
+    n_trees: int = _f(30, "-", "assumption: a closed stand (sky view 0.22-0.49 along a 30 m wire)",
                       "Number of trees in the synthetic stand.", ge=0, le=2000)
     tree_height_min_m: float = _f(14.0, "m", "assumption: coast live oak / sycamore stand",
                                   "Smallest tree height.", gt=0, le=120)
@@ -147,7 +147,7 @@ class Canopy(_Section):
 class Panel(_Section):
     """The robot's solar panel."""
 
-    peak_power_w: float = _f(2.0, "W", "assumption: a small 6 V panel; gives the paper's ~0.07 W in shade",
+    peak_power_w: float = _f(2.0, "W", "assumption: a small 6 V panel; the default stand's deepest shade at 14:00 then gives the paper's 0.07 W",
                              "MPP power at STC (1000 W/m2, 25 degC cell).", gt=0, le=1000)
     gamma_per_c: float = _f(-0.004, "1/degC", "typical crystalline silicon datasheet value",
                             "Temperature coefficient of MPP power (PVWatts).", ge=-0.02, le=0)

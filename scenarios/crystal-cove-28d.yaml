@@ -37,7 +37,7 @@ wire:
 
 canopy:
   source: synthetic
-  n_trees: 30               # a closed stand: sky view 0.1-0.5 along the wire
+  n_trees: 30               # a closed stand: sky view 0.22-0.49 along the wire
   tree_height_min_m: 14     # coast live oak / sycamore heights
   tree_height_max_m: 22
   crown_radius_min_m: 2.5
@@ -50,7 +50,8 @@ canopy:
   extinction_coefficient: 0.5     # spherical leaf angle distribution (Campbell & Norman 1998)
 
 panel:
-  peak_power_w: 2.0         # small 6 V panel; in this shade it reads ~0.07 W as in the paper
+  peak_power_w: 2.0         # small 6 V panel; at 14:00 the deepest shade on this wire gives
+                            # 0.07 W, the paper's reading under the trees
   gamma_per_c: -0.004       # crystalline silicon
   tilt_deg: 0               # flat on the robot's back
   azimuth_deg: 180

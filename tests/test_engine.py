@@ -207,3 +207,17 @@ def test_each_restart_after_a_brownout_reboots_the_policy(tmp_path, monkeypatch)
         if nxt is not None and nxt["decision"] not in ("brownout",):
             assert nxt["step_m"] == pytest.approx(sc.policy.initial_step_m)
             assert nxt["inertia"] == pytest.approx(sc.policy.initial_inertia)
+
+
+def test_default_shade_is_calibrated_to_the_papers_reading():
+    # the paper: "when there is sunlight available the solar panel measurement gives a value
+    # around 0.07 W under the shade of the trees", hence its 0.05 W threshold. On the default
+    # wire at 14:00 (the paper's trials ran 14:03-14:53) the deepest shade must read about that,
+    # above the threshold, and the sunniest spot must be far brighter.
+    from raccoonsim.field import PowerField
+
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml")
+    pf = PowerField(sc, np.random.default_rng(np.random.SeedSequence(sc.seed).spawn(4)[0]))
+    row = pf.day(0).pv_mpp_w[14 * 60]
+    assert 0.05 < row.min() < 0.10
+    assert row.max() > 10 * row.min()
