@@ -214,10 +214,9 @@ def test_default_shade_is_calibrated_to_the_papers_reading():
     # around 0.07 W under the shade of the trees", hence its 0.05 W threshold. On the default
     # wire at 14:00 (the paper's trials ran 14:03-14:53) the deepest shade must read about that,
     # above the threshold, and the sunniest spot must be far brighter.
-    from raccoonsim.field import PowerField
+    from raccoonsim.engine import Engine
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml")
-    pf = PowerField(sc, np.random.default_rng(np.random.SeedSequence(sc.seed).spawn(4)[0]))
-    row = pf.day(0).pv_mpp_w[14 * 60]
+    row = Engine(sc).field.day(0).pv_mpp_w[14 * 60]
     assert 0.05 < row.min() < 0.10
     assert row.max() > 10 * row.min()
