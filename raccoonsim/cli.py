@@ -160,7 +160,7 @@ def check(
     """Run each scenario; exit 0 if every one stays energy-positive, 1 if any does not."""
     loaded = [(p, load_scenario(p, set_, days=days)) for p in scenarios]  # all validated before any runs
     table = Table(title="raccoonsim check", header_style="bold")
-    for col in ("scenario", "policy", "days", "min SOC", "min V", "brownouts", "net Wh", "result"):
+    for col in ("scenario", "policy", "days", "min SOC", "min V", "brownouts", "Δ stored Wh", "result"):
         table.add_column(col, justify="right" if col not in ("scenario", "policy", "result") else "left")
     failed = 0
     for path, sc in loaded:
@@ -217,10 +217,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # usage errors (bad option, missing argument): click's or typer's own
         if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
             raise
-        msg = exc.format_message()
-        ctx = getattr(exc, "ctx", None)
-        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-        _console(stderr=True).print(f"error: {' '.join(msg.split())}{hint}", markup=False)
+        msg = " ".join(str(exc.format_message()).split())
+        if msg:  # an empty message: the help was printed for a bare command
+            ctx = getattr(exc, "ctx", None)
+            hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+            _console(stderr=True).print(f"error: {msg}{hint}", markup=False)
         return int(exc.exit_code)
     return int(rv or 0)
 

@@ -203,3 +203,11 @@ def test_a_killed_long_run_keeps_the_days_already_simulated(sig, tmp_path):
     summary = json.loads((partial / "summary.json").read_text())
     assert summary["complete"] is False
     assert summary["sim_days"] >= days
+
+
+def test_bare_command_prints_help_without_an_error_line(capsys):
+    assert main([]) == 2
+    out, err = capsys.readouterr()
+    assert "run" in out and "check" in out and "validate" in out
+    assert "error" not in err
+    assert main(["--version"]) == 0
