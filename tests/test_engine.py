@@ -220,3 +220,24 @@ def test_default_shade_is_calibrated_to_the_papers_reading():
     row = Engine(sc).field.day(0).pv_mpp_w[14 * 60]
     assert 0.05 < row.min() < 0.10
     assert row.max() > 10 * row.min()
+
+
+def test_on_a_sloped_wire_climbing_costs_more_than_descending(tmp_path):
+    # wire rising 4 m over 30 m toward B: moves toward B lift the weight, moves toward A only
+    # overcome friction (the self-locking worm absorbs gravity). Rebuild the motor energy from
+    # the decision rows' path and the hand-evaluated powers of each direction.
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", [
+        "wire.height_b_m=12", "simulation.duration_days=3"])
+    res = raccoonsim.run(sc, out_dir=tmp_path / "r")
+    ev = pd.read_parquet(tmp_path / "r" / "events.parquet")
+    dx = ev["position_m"].diff().fillna(ev["position_m"].iloc[0] - sc.robot.start_m).to_numpy()
+    r, g = sc.robot, motor.G_M_S2
+    theta = np.arcsin(4.0 / 30.0)
+    friction_n = r.friction_coefficient * r.mass_kg * g * np.cos(theta)
+    eta = r.gear_efficiency * r.motor_efficiency
+    p_up = (friction_n + r.mass_kg * g * np.sin(theta)) * r.speed_m_s / eta + r.motor_no_load_w
+    p_down = friction_n * r.speed_m_s / eta + r.motor_no_load_w
+    up_m, down_m = dx[dx > 0].sum(), -dx[dx < 0].sum()
+    assert up_m > 0 and down_m > 0 and p_up > 1.3 * p_down
+    expected_wh = (up_m * p_up + down_m * p_down) / r.speed_m_s / 3600.0
+    assert res.summary["motor_wh"] == pytest.approx(expected_wh, rel=1e-6)
