@@ -125,11 +125,11 @@ def step(soc: float, power_w: float, dt_s: float, p: BatteryParams) -> StepResul
     """
     q = p.charge_c
     r = p.r0_ohm
-    ocv0 = float(np.interp(soc, p.soc_knots, p.ocv_knots_v))
+    ocv0 = float(ocv_v(soc, p))
     i0 = current_for_power_a(ocv0, r, power_w)
     if math.isnan(i0):
         return StepResult(soc, 0.0, ocv0, 0.0, 0.0, False, False)
-    ocv_mid = float(np.interp(soc + 0.5 * i0 * dt_s / q, p.soc_knots, p.ocv_knots_v))
+    ocv_mid = float(ocv_v(soc + 0.5 * i0 * dt_s / q, p))
     i = current_for_power_a(ocv_mid, r, power_w)
     if math.isnan(i):
         return StepResult(soc, 0.0, ocv0, 0.0, 0.0, False, False)
@@ -141,7 +141,7 @@ def step(soc: float, power_w: float, dt_s: float, p: BatteryParams) -> StepResul
         if i > i_max:
             i, limited = i_max, True
             # re-centre OCV on the step the clipped current really takes
-            ocv_mid = float(np.interp(soc + 0.5 * i * dt_s / q, p.soc_knots, p.ocv_knots_v))
+            ocv_mid = float(ocv_v(soc + 0.5 * i * dt_s / q, p))
     elif i < 0.0:
         v = ocv_mid + i * r
         if v < p.v_min or soc + i * dt_s / q < 0.0:

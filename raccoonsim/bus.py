@@ -19,12 +19,15 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
+import pyarrow as pa
 
 from . import battery as bat
 from . import converters as conv
+from . import motor as mot
 from . import mppt as mppt_mod
 from . import sts
 from .field import DayField, PowerField
+from .output import TIMESERIES_COLUMNS
 from .scenario import Scenario
 
 EPS_S = 1e-6  # [s] event-time round-off; simulated times stay below 3.2e8 s (ulp 6e-8 s)
@@ -41,7 +44,6 @@ class Ledger:
     motor_j: float = 0.0
     converter_loss_j: float = 0.0
     battery_loss_j: float = 0.0
-    battery_in_j: float = 0.0  # terminal energy, positive charges
     curtailed_j: float = 0.0
 
 
@@ -69,7 +71,6 @@ class _Row:
 
 class PowerBus:
     def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None]):
-        self.sc = sc
         self.field = pfield
         self.on_day = on_day
         self.step_s = sc.simulation.step_s
@@ -82,7 +83,6 @@ class PowerBus:
         self.logic_w = sc.loads.logic_w
         self.soc = sc.battery.initial_soc
         self.soc0 = self.soc
-        self.voltage_v = float(bat.ocv_v(self.soc, self.bp))
         self.alive = True
         self.t_s = 0.0
         self.position_m = sc.robot.start_m
@@ -90,7 +90,7 @@ class PowerBus:
         self.state_label = sts.State.STARTUP.value
         self.ledger = Ledger()
         self.min_soc = self.soc
-        self.min_voltage_v = self.voltage_v
+        self.min_voltage_v = float(bat.ocv_v(self.soc, self.bp))
         self.brownouts = 0
         self.boots = 0  # restarts after a brownout; the controller reboots its policy on a change
         self.brownout_s = 0.0
@@ -110,11 +110,9 @@ class PowerBus:
         if day == 0:
             self.first_day = self._day  # kept for the overview figure
         n = self._day.n_steps
-        self._cols = {name: np.zeros(n) for name in (
-            "t_s", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",
-            "battery_power_w", "battery_voltage_v", "soc")}
-        self._cols["state"] = np.empty(n, dtype=object)
-        self._cols["alive"] = np.zeros(n, dtype=bool)
+        dtypes = {pa.float64(): np.float64, pa.string(): object, pa.bool_(): bool}
+        self._cols = {name: (np.empty(n, dtype=object) if dtypes[t] is object else np.zeros(n, dtype=dtypes[t]))
+                      for name, t in TIMESERIES_COLUMNS}
 
     def _row_field(self, k: int) -> np.ndarray:
         day = k // self.spd
@@ -135,7 +133,7 @@ class PowerBus:
         c["load_power_w"][j] = r.e_load / dt
         c["motor_power_w"][j] = r.e_motor / dt
         c["battery_power_w"][j] = r.e_batt / dt
-        c["battery_voltage_v"][j] = r.v_min if math.isfinite(r.v_min) else self.voltage_v
+        c["battery_voltage_v"][j] = r.v_min  # every row gets at least one piece
         c["soc"][j] = self.soc
         c["state"][j] = self.state_label
         c["alive"][j] = self.alive
@@ -154,14 +152,15 @@ class PowerBus:
             return m.x1_m
         return m.x0_m + m.velocity_m_s * (max(t_s, m.t0_s) - m.t0_s)
 
-    def start_motion(self, target_m: float, motor_w: float, speed_m_s: float) -> float:
-        """Begin a move now; returns its duration (0 if already there or dead)."""
+    def start_motion(self, target_m: float, motor: mot.MotorParams) -> float:
+        """Begin a move now at cruise speed; returns its duration (0 if already there or dead)."""
         dx = target_m - self.position_m
         if abs(dx) < 1e-12 or not self.alive:
             return 0.0
-        dur = abs(dx) / speed_m_s
+        dur = float(mot.move_duration_s(dx, motor))
+        motor_w = float(mot.motor_electrical_power_w(math.copysign(1.0, dx), motor))
         self.settle_from_w = self.measure(self.t_s)  # where the tracker is now, settled or not
-        self.motion = _Motion(self.t_s, self.position_m, math.copysign(speed_m_s, dx), self.t_s + dur, motor_w,
+        self.motion = _Motion(self.t_s, self.position_m, math.copysign(motor.speed_m_s, dx), self.t_s + dur, motor_w,
                               float(target_m))
         return dur
 
@@ -189,7 +188,7 @@ class PowerBus:
         k = min(int((t_s + EPS_S) // self.step_s), self.n_total - 1)
         row = self._row_field(k)
         pv = float(np.interp(self.position_at(t_s), self.field.positions_m, row))
-        return self.mp.tracking_efficiency * pv
+        return mppt_mod.tracked_power_w(pv, self.mp.tracking_efficiency)
 
     def measure(self, t_s: float) -> float:
         """The panel power a sensor reads now, unsettled if the MPPT has not caught up."""
@@ -224,9 +223,9 @@ class PowerBus:
             moving = m is not None and t0 < m.t1_s - EPS_S
             logic_out = self.logic_w if self.alive else 0.0
             motor_out = m.motor_w if (moving and self.alive) else 0.0
-            load_in = logic_out / eta_buck + motor_out / eta_boost
-            panel = mp.tracking_efficiency * available
-            res = bat.step(self.soc, panel * eta_ch - load_in, dt, bp)
+            load_in = conv.input_power_w(logic_out, eta_buck) + conv.input_power_w(motor_out, eta_boost)
+            panel = mppt_mod.tracked_power_w(available, mp.tracking_efficiency)
+            res = bat.step(self.soc, mppt_mod.battery_side_w(panel, eta_ch) - load_in, dt, bp)
             if not res.feasible:  # brownout: every load is shed from this piece on
                 self.alive = False
                 self.brownouts += 1
@@ -234,24 +233,22 @@ class PowerBus:
                 self._stop_motion(t0)
                 self.events.append(event_row(t0, "brownout", self))
                 logic_out = motor_out = load_in = 0.0
-                res = bat.step(self.soc, panel * eta_ch, dt, bp)
+                res = bat.step(self.soc, mppt_mod.battery_side_w(panel, eta_ch), dt, bp)
             if res.limited:  # the pack refuses part of the charge: the MPPT backs off
-                new_panel = max(0.0, (res.power_w + load_in) / eta_ch)
+                new_panel = max(0.0, mppt_mod.panel_for_battery_side_w(res.power_w + load_in, eta_ch))
                 led.curtailed_j += (panel - new_panel) * dt
                 panel = new_panel
             self.soc = res.soc
-            self.voltage_v = res.voltage_v
             if not self.alive:
                 self.brownout_s += dt
             # ledger
             led.available_j += available * dt
             led.harvested_j += panel * dt
-            led.charger_loss_j += panel * (1.0 - eta_ch) * dt
+            led.charger_loss_j += mppt_mod.charger_loss_w(panel, eta_ch) * dt
             led.logic_j += logic_out * dt
             led.motor_j += motor_out * dt
-            led.converter_loss_j += (logic_out * (1.0 / eta_buck - 1.0) + motor_out * (1.0 / eta_boost - 1.0)) * dt
+            led.converter_loss_j += (conv.loss_w(logic_out, eta_buck) + conv.loss_w(motor_out, eta_boost)) * dt
             led.battery_loss_j += res.loss_w * dt
-            led.battery_in_j += res.power_w * dt
             r = self._row
             r.e_pv += available * dt
             r.e_harv += panel * dt
@@ -277,11 +274,9 @@ class PowerBus:
 
 
 def event_row(t_s: float, decision: str, bus: PowerBus, d: sts.Decision | None = None) -> dict[str, Any]:
-    if d is not None:
-        row = d.as_row()
-    else:
-        row = {"decision": decision, "state": bus.state_label, "position_m": bus.position_m,
-               "measured_w": math.nan, "g_best_w": math.nan, "x_best_m": math.nan, "step_m": math.nan,
-               "inertia": math.nan}
+    if d is None:  # the bus's own events (brownout, restart): no reading, no search state
+        nan = math.nan
+        d = sts.Decision(decision, bus.state_label, bus.position_m, nan, nan, nan, nan, nan)
+    row = d.as_row()
     row["t_s"] = t_s
     return row

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from .scenario import Converters
 
 
@@ -26,13 +24,13 @@ class ConverterParams:
 
 
 def input_power_w(output_power_w, efficiency: float):
-    """Battery-side power drawn to deliver ``output_power_w``: P_out / eta."""
-    return np.asarray(output_power_w, dtype=float) / efficiency
+    """Battery-side power drawn to deliver ``output_power_w``: P_out / eta (floats or arrays)."""
+    return output_power_w / efficiency
 
 
 def loss_w(output_power_w, efficiency: float):
-    """Power dissipated in the converter: P_out * (1/eta - 1)."""
-    return np.asarray(output_power_w, dtype=float) * (1.0 / efficiency - 1.0)
+    """Power dissipated in the converter: P_out * (1/eta - 1) (floats or arrays)."""
+    return output_power_w * (1.0 / efficiency - 1.0)
 
 
 def from_scenario(c: Converters) -> tuple[ConverterParams, ConverterParams]:

@@ -93,9 +93,7 @@ class Engine:
             bus.advance(env.now)
 
     def _motion(self, env: simpy.Environment, bus: PowerBus, target_m: float):
-        direction = 1.0 if target_m > bus.position_m else -1.0
-        motor_w = float(mot.motor_electrical_power_w(direction, self.motor))
-        dur = bus.start_motion(target_m, motor_w, self.motor.speed_m_s)
+        dur = bus.start_motion(target_m, self.motor)
         if dur > 0:
             yield env.timeout(dur)
             bus.finish_motion()

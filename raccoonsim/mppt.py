@@ -36,8 +36,8 @@ class MpptParams:
 
 
 def tracked_power_w(available_w, tracking_efficiency: float):
-    """Settled panel power the tracker extracts: eta_track * P_mpp."""
-    return tracking_efficiency * np.asarray(available_w, dtype=float)
+    """Settled panel power the tracker extracts: eta_track * P_mpp (floats or arrays)."""
+    return tracking_efficiency * available_w
 
 
 def unsettled_power_w(previous_w, settled_w, elapsed_s, settling_s: float):
@@ -50,5 +50,15 @@ def unsettled_power_w(previous_w, settled_w, elapsed_s, settling_s: float):
 
 
 def battery_side_w(panel_w, charger_efficiency: float):
-    """Power the charger delivers to the battery: eta_charger * P_panel."""
-    return charger_efficiency * np.asarray(panel_w, dtype=float)
+    """Power the charger delivers toward the battery: eta_charger * P_panel (floats or arrays)."""
+    return charger_efficiency * panel_w
+
+
+def panel_for_battery_side_w(battery_side_w, charger_efficiency: float):
+    """Inverse of :func:`battery_side_w`: the panel power that delivers ``battery_side_w``."""
+    return battery_side_w / charger_efficiency
+
+
+def charger_loss_w(panel_w, charger_efficiency: float):
+    """Power lost in the charger: P_panel * (1 - eta_charger)."""
+    return panel_w * (1.0 - charger_efficiency)

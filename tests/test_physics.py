@@ -766,3 +766,14 @@ def test_sky_view_under_a_slab_matches_the_exponential_integral():
     assert fine == pytest.approx(2 * expn(3, 1.0), rel=0.02)
     default = sky_view_fraction(raster, pts)[0]  # the engine's 8 x 24 sampling
     assert default == pytest.approx(2 * expn(3, 1.0), rel=0.06)
+
+
+def test_charger_inverse_and_loss_by_hand():
+    from raccoonsim import mppt
+
+    # 1.2 W from the panel at 90 %: 1.08 W toward the battery, 0.12 W lost; and back again
+    assert mppt.battery_side_w(1.2, 0.9) == pytest.approx(1.08)
+    assert mppt.charger_loss_w(1.2, 0.9) == pytest.approx(0.12)
+    assert mppt.panel_for_battery_side_w(1.08, 0.9) == pytest.approx(1.2)
+    arr = np.array([0.0, 1.2])
+    np.testing.assert_allclose(mppt.charger_loss_w(arr, 0.9), [0.0, 0.12])
