@@ -35,7 +35,6 @@ from .output import RunWriter, provenance
 from .scenario import Scenario
 
 
-
 @dataclass
 class RunResult:
     summary: dict[str, Any]
