@@ -27,7 +27,7 @@ from . import motor as mot
 from . import mppt as mppt_mod
 from . import sensors
 from . import sts
-from .stretch import run_stretch
+from .stretch import run_path, run_stretch
 from .field import DayField, PowerField
 from .output import TIMESERIES_COLUMNS
 from .scenario import Scenario
@@ -93,6 +93,11 @@ class PowerBus:
     #: Longest integration piece [s]; None: a whole grid row. The reference path of the tests
     #: (small fixed steps) sets it, to check that the grid-row integration changes nothing.
     max_piece_s: float | None = None
+    #: Deferred integration while the pack provably cannot refuse a load (see ``_fast_*``);
+    #: False: every interval is integrated when the clock reaches it (the tests' reference).
+    deferred: bool = True
+    #: [V] headroom kept above the converters' input floors by the deferred integration's bound
+    DEFER_MARGIN_V = 0.05
 
     def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None],
                  sensor_rng: np.random.Generator | None = None, wire: WireGeometry | None = None):
@@ -123,7 +128,8 @@ class PowerBus:
         self.t_s = 0.0
         self.position_m = sc.robot.start_m
         self.motion: _Motion | None = None
-        self.state_label = sts.State.STARTUP.value
+        self._fast = False
+        self._state_label = sts.State.STARTUP.value
         self.ledger = Ledger()
         self.min_soc = self.soc
         self.min_voltage_v = float(bat.terminal_voltage_v(self.bstate, 0.0, self.bp))
@@ -139,6 +145,28 @@ class PowerBus:
         self.first_day: DayField | None = None
         self._cols: dict[str, np.ndarray] = {}
         self._row = _Row()
+        # deferred integration (see _fast_enter): what the clock passed, not yet integrated
+        self._fast_t0 = 0.0  # integrated up to here
+        self._fast_x0 = self.position_m  # position held at _fast_t0 (no move then)
+        self._fast_moves: list[_Motion] = []  # moves overlapping [_fast_t0, t_s]
+        self._fast_labels: list[tuple[float, str]] = []  # state label changes (time, label)
+        self._fast_label0 = self.state_label
+        self._fast_e_j = 0.0  # worst-case battery-side energy drawn since _fast_t0 (no sun)
+        self._fast_soc_room = 0.0  # SOC the pack may lose before a refused load is possible
+        self._fast_q_j = 1.0  # [A s * V] charge-to-energy factor of the bound
+        self._fast_p_cap = self._draw_w(self.logic_w, 0.0)  # largest draw the bound allows
+        self._fast_retry_s = -math.inf
+        self.deferred_rows = 0  # grid rows integrated deferred (for the benchmarks)
+
+    @property
+    def state_label(self) -> str:
+        return self._state_label
+
+    @state_label.setter
+    def state_label(self, label: str) -> None:
+        if self._fast and label != self._state_label:
+            self._fast_labels.append((self.t_s, label))
+        self._state_label = label
 
     # ---- the day's field and columns ------------------------------------------------
     def _load_day(self, day: int) -> None:
@@ -205,6 +233,8 @@ class PowerBus:
         self.settle_from_w = self.true_panel_w(self.t_s)  # where the tracker is now, settled or not
         self.motion = _Motion(self.t_s, self.position_m, math.copysign(abs(dx) / dur, dx), self.t_s + dur,
                               float(ms.mean_power_w), float(target_m), float(ms.mean_duty))
+        if self._fast:
+            self._fast_moves.append(self.motion)
         return dur
 
     def _stop_motion(self, t_s: float) -> None:
@@ -411,6 +441,275 @@ class PowerBus:
         self._ahead = None
         self._advance_steps(self._clock, ahead=False)  # never ahead here: a move is about to start
 
+    # ---- deferred integration ----------------------------------------------------------------
+    # While the pack provably cannot refuse any load (no brownout, no stopped move), nothing the
+    # controller sees depends on the battery: the readings come from the light and the tracker,
+    # and every move runs to its end. The bus then only records the clock's intervals (moves,
+    # state labels) and integrates them together (``_fast_flush``): at each day's end, or as
+    # soon as the next interval could break the bound; that interval is integrated by the
+    # row-by-row path, which handles a refused load, and the bound is set again from its end.
+    #
+    # The bound (``_fast_enter``). With no sun, the pack's terminal power is at most the
+    # draw P of the loads, and while its terminal voltage stays above V = floor + margin
+    # (floor: the higher of the two converters' input floors) its current is below P / V, so
+    # after drawing energy E its SOC has fallen by at most E / (V Q) plus the self-discharge
+    # over the time elapsed (Q: the capacity, less the fade a day's throughput could cause).
+    # Under a current I <= I_cap = P_cap / V the terminal voltage is at least
+    # OCV(SOC) - I_cap R0 + sum_k min(v_k, -R_k I_cap) (an RC voltage relaxes toward -R_k I);
+    # the lowest SOC where that is still >= V (and I_cap R_eff <= 0.4 OCV: far from the
+    # power maximum) is the floor the SOC may fall to. An interval whose draw exceeds P_cap
+    # (a move heavier than any seen) goes to the row-by-row path and P_cap is raised.
+
+    def _fast_try(self) -> bool:
+        """Enter deferred integration if it is allowed and the bound leaves room (throttled)."""
+        if (not self.deferred or self.max_piece_s is not None or not self.alive or self._ahead is not None
+                or self.t_s < self._fast_retry_s):
+            return False
+        if not self._fast_enter():
+            self._fast_retry_s = self.t_s + 600.0  # low pack: the row-by-row path for a while
+            return False
+        return True
+
+    def _fast_enter(self) -> bool:
+        bp, st = self.bp, self.bstate
+        v_ok = max(self.boost.min_input_v, self.buck.min_input_v) + self.DEFER_MARGIN_V
+        i_cap = self._fast_p_cap / v_ok
+        rc_low = 0.0
+        r_sum = bp.r0_ohm
+        for v_k, r_k in zip(st.v_rc, bp.rc_resistance_ohm):
+            if r_k > 0.0:
+                rc_low += min(v_k, -r_k * i_cap)
+                r_sum += r_k
+
+        def safe(soc: float) -> bool:
+            ocv = bat._ocv(soc, bp)
+            return ocv - i_cap * bp.r0_ohm + rc_low >= v_ok and i_cap * r_sum <= 0.4 * ocv
+
+        if st.soc <= 0.02 or not safe(st.soc):
+            return False
+        lo, hi = 0.02, st.soc  # safe(hi); the lowest safe SOC by bisection (OCV rises with SOC)
+        if not safe(lo):
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                if safe(mid):
+                    hi = mid
+                else:
+                    lo = mid
+            lo = hi
+        throughput_day_ah = (bp.max_charge_current_a + i_cap) * 86400.0 / 3600.0
+        q_ah = max(st.capacity_ah - 0.5 * bp.fade_per_full_cycle * throughput_day_ah, 1e-9)
+        self._fast_q_j = v_ok * 3600.0 * q_ah  # energy per unit SOC at the bound's current
+        self._fast_sd_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH
+        self._fast_soc_room = st.soc - lo
+        self._fast = True
+        self._fast_t0 = self.t_s
+        self._fast_x0 = self.position_at(self.t_s)
+        self._fast_moves = [self.motion] if self.motion is not None else []
+        self._fast_labels = []
+        self._fast_label0 = self._state_label
+        self._fast_e_j = 0.0
+        return True
+
+    def _fast_advance(self, t_end_s: float) -> None:
+        """Record [t_s, t_end_s] (flushing at each day's end), or integrate it row by row if
+        the bound does not cover it."""
+        step_day = self.spd * self.step_s
+        while self.t_s < t_end_s - EPS_S:
+            day_end = (math.floor((self.t_s + EPS_S) / step_day) + 1) * step_day
+            t1 = t_end_s if t_end_s < day_end - EPS_S else min(day_end, self.end_s)
+            m = self.motion
+            moving = m is not None and self.t_s < m.t1_s - EPS_S
+            draw = self._draw_w(self.logic_w, m.motor_w if moving else 0.0)
+            e = self._fast_e_j + draw * (t1 - self.t_s)
+            drop = e / self._fast_q_j + self._fast_sd_per_s * (t1 - self._fast_t0)
+            if draw > self._fast_p_cap or drop >= self._fast_soc_room:
+                self._fast_flush()
+                self._fast = False
+                if draw > self._fast_p_cap:
+                    self._fast_p_cap = 1.25 * draw
+                self._fast_retry_s = -math.inf
+                self._advance_steps(t1, ahead=False)
+                if not self._fast_try():
+                    self._advance_steps(t_end_s)
+                    return
+                continue
+            self._fast_e_j = e
+            self.t_s = t1
+            if t1 >= day_end - EPS_S or t1 >= self.end_s - EPS_S:
+                self._fast_flush()
+                self._fast = False
+                self._fast_retry_s = -math.inf
+                if not self._fast_try():
+                    self._advance_steps(t_end_s)
+                    return
+
+    def flush(self) -> None:
+        """Integrate what the clock has passed and is still deferred (at the run's end)."""
+        if self._fast:
+            self._fast_flush()
+
+    def _fast_flush(self) -> None:
+        """Integrate the recorded intervals [_fast_t0, t_s] at once (see the section's comment)."""
+        t_a, t_b = self._fast_t0, self.t_s
+        self._fast_e_j = 0.0
+        if t_b <= t_a + EPS_S:
+            self._fast_t0 = t_b
+            return
+        step = self.step_s
+        k_a = int((t_a + EPS_S) // step)
+        k_b = int((t_b - EPS_S) // step)  # the row holding the last piece
+        self._row_field(k_a)
+        day = self._day
+        if k_b // self.spd != day.day:  # pragma: no cover - flushes never span midnight
+            raise RuntimeError("internal: a deferred interval spans midnight")
+        moves = [m for m in self._fast_moves if m.t1_s > t_a + EPS_S and m.t0_s < t_b - EPS_S]
+        m_t0 = np.array([m.t0_s for m in moves])
+        m_t1 = np.array([m.t1_s for m in moves])
+        # pieces: the grid rows, split where a move starts or ends (times within EPS_S of a
+        # row boundary are on it, as in the row-by-row path)
+        cuts = np.concatenate(([t_a, t_b], np.arange(k_a + 1, k_b + 1) * step, m_t0, m_t1))
+        cuts = cuts[(cuts >= t_a) & (cuts <= t_b)]
+        near = np.round(cuts / step) * step
+        cuts = np.where(np.abs(cuts - near) <= EPS_S, near, cuts)
+        cuts = np.unique(cuts)
+        keep = np.concatenate(([True], np.diff(cuts) > EPS_S))
+        cuts = cuts[keep]
+        if cuts[-1] < t_b - EPS_S:  # pragma: no cover - t_b is always kept
+            cuts = np.append(cuts, t_b)
+        a, b = cuts[:-1], cuts[1:]
+        dt = b - a
+        mid = 0.5 * (a + b)
+        row = ((a + EPS_S) // step).astype(np.int64)
+        # where the robot is, and what it draws, in each piece
+        n_mv = len(moves)
+        if n_mv:
+            idx = np.searchsorted(m_t0, mid, side="right") - 1
+            ii = np.maximum(idx, 0)
+            moving = (idx >= 0) & (a < m_t1[ii] - EPS_S)
+            m_x0 = np.array([m.x0_m for m in moves])
+            m_x1 = np.array([m.x1_m for m in moves])
+            m_v = np.array([m.velocity_m_s for m in moves])
+            m_w = np.array([m.motor_w for m in moves])
+            m_duty = np.array([m.duty for m in moves])
+            held = np.where(idx >= 0, m_x1[ii], self._fast_x0)
+            x = np.where(moving, m_x0[ii] + m_v[ii] * (mid - m_t0[ii]), held)
+            motor = np.where(moving, m_w[ii], 0.0)
+            duty = np.where(moving, m_duty[ii], 0.0)
+            draws = np.array([self._draw_w(self.logic_w, w) for w in m_w])
+            closs = np.array([self._converter_loss_w(self.logic_w, w) for w in m_w])
+            draw = np.where(moving, draws[ii], self._draw_w(self.logic_w, 0.0))
+            conv_loss = np.where(moving, closs[ii], self._converter_loss_w(self.logic_w, 0.0))
+        else:
+            moving = np.zeros(a.size, dtype=bool)
+            x = np.full(a.size, self._fast_x0)
+            motor = duty = np.zeros(a.size)
+            draw = np.full(a.size, self._draw_w(self.logic_w, 0.0))
+            conv_loss = np.full(a.size, self._converter_loss_w(self.logic_w, 0.0))
+        pos = self.field.positions_m
+        j = np.clip(np.searchsorted(pos, x, side="right") - 1, 0, len(pos) - 2)
+        w = np.clip((x - pos[j]) / (pos[j + 1] - pos[j]), 0.0, 1.0)
+        pv = day.pv_mpp_w
+        r_day = row - day.day * self.spd
+        available = pv[r_day, j] * (1.0 - w) + pv[r_day, j + 1] * w
+        panel, v_panel, shunt, charge = self._panel_chain(available)
+        floor_motor = max(self.boost.min_input_v, self.buck.min_input_v)
+        floor = np.where(moving, floor_motor, self.buck.min_input_v)
+        path = run_path(self.bstate, charge - draw, dt, self.bp, floor)
+        if path.n_done < dt.size:
+            raise RuntimeError(f"internal: the deferred integration's bound failed at t = {a[path.n_done]:.1f} s")
+        eta_ch = self.mp.charger_efficiency
+        lim = path.limited
+        if lim.any():  # the pack refused part of the charge: the MPPT backs off (as _advance_steps)
+            new_panel = np.maximum(0.0, mppt_mod.panel_for_battery_side_w(path.power_w[lim] + draw[lim], eta_ch))
+            ok = (new_panel > 0) & (v_panel[lim] > 0)
+            scale = new_panel / np.maximum(charge[lim] / eta_ch, 1e-300)
+            new_shunt = np.where(ok, shunt[lim] * scale * scale, 0.0)
+            new_panel = np.where(ok, new_panel + new_shunt, new_panel)
+            self.ledger.curtailed_j += float(((panel[lim] - new_panel) * dt[lim]).sum())
+            panel = panel.copy()
+            shunt = shunt.copy()
+            panel[lim] = new_panel
+            shunt[lim] = new_shunt
+        led = self.ledger
+        led.available_j += float((available * dt).sum())
+        led.harvested_j += float((panel * dt).sum())
+        led.sensor_loss_j += float((shunt * dt).sum())
+        led.charger_loss_j += float((mppt_mod.charger_loss_w(panel - shunt, eta_ch) * dt).sum())
+        led.logic_j += self.logic_w * float(dt.sum())
+        led.motor_j += float((motor * dt).sum())
+        led.converter_loss_j += float((conv_loss * dt).sum())
+        led.battery_loss_j += float(path.loss_j.sum())
+        v_low = np.minimum(path.voltage_v, path.voltage_end_v)
+        self.min_soc = min(self.min_soc, float(path.soc.min()))
+        self.min_voltage_v = min(self.min_voltage_v, float(v_low.min()))
+        self.bstate = path.state
+        self.soc = path.state.soc
+        # the rows: per-row sums of the pieces, the first one continuing the row in progress
+        starts = np.flatnonzero(np.concatenate(([True], row[1:] != row[:-1])))
+        rows = row[starts]
+        sums = {name: np.add.reduceat(v * dt, starts) for name, v in
+                (("e_pv", available), ("e_harv", panel), ("e_motor", motor), ("e_duty", duty),
+                 ("e_batt", path.power_w))}
+        sums["e_load"] = self.logic_w * np.add.reduceat(dt, starts)
+        v_row = np.minimum.reduceat(v_low, starts)
+        r0 = self._row
+        for name in ("e_pv", "e_harv", "e_load", "e_motor", "e_duty", "e_batt"):
+            sums[name][0] += getattr(r0, name)
+        v_row[0] = min(v_row[0], r0.v_min)
+        ends = np.concatenate((starts[1:], [row.size])) - 1
+        soc_row = path.soc[ends]
+        row_end = (rows + 1) * step
+        done = row_end <= t_b + EPS_S
+        n_done = int(done.sum())
+        last_partial = n_done < rows.size
+        # state label and position at each finished row's end
+        if n_done:
+            lab_t = np.array([t for t, _ in self._fast_labels])
+            labels = [self._fast_label0] + [lab for _, lab in self._fast_labels]
+            li = np.searchsorted(lab_t, row_end[:n_done] - EPS_S, side="left") if lab_t.size else \
+                np.zeros(n_done, dtype=np.int64)
+            te = row_end[:n_done]
+            if n_mv:
+                ie = np.searchsorted(m_t0, te, side="right") - 1
+                ie_c = np.maximum(ie, 0)
+                in_move = (ie >= 0) & (te < m_t1[ie_c])
+                x_end = np.where(ie >= 0, np.where(in_move, m_x0[ie_c] + m_v[ie_c] * (te - m_t0[ie_c]), m_x1[ie_c]),
+                                 self._fast_x0)
+            else:
+                x_end = np.full(n_done, self._fast_x0)
+            c = self._cols
+            jr = rows[:n_done] - day.day * self.spd
+            c["t_s"][jr] = rows[:n_done] * step
+            c["position_m"][jr] = x_end
+            c["pv_power_w"][jr] = sums["e_pv"][:n_done] / step
+            c["harvested_power_w"][jr] = sums["e_harv"][:n_done] / step
+            c["load_power_w"][jr] = sums["e_load"][:n_done] / step
+            c["motor_power_w"][jr] = sums["e_motor"][:n_done] / step
+            c["motor_duty"][jr] = sums["e_duty"][:n_done] / step
+            c["battery_power_w"][jr] = sums["e_batt"][:n_done] / step
+            c["battery_voltage_v"][jr] = v_row[:n_done]
+            c["soc"][jr] = soc_row[:n_done]
+            lab_arr = np.array(labels, dtype=object)
+            c["state"][jr] = lab_arr[li]
+            c["alive"][jr] = True
+            self.deferred_rows += n_done
+        if last_partial:
+            r = _Row(sums["e_pv"][-1], sums["e_harv"][-1], sums["e_load"][-1], sums["e_motor"][-1],
+                     sums["e_duty"][-1], sums["e_batt"][-1], float(v_row[-1]))
+        else:
+            r = _Row()
+        self._row = r
+        self._fast_t0 = t_b
+        self._fast_x0 = self.position_at(t_b)
+        self._fast_moves = [self.motion] if self.motion is not None else []
+        self._fast_label0 = self._state_label
+        self._fast_labels = []
+        self._smooth = True
+        if n_done and rows[n_done - 1] - day.day * self.spd == day.n_steps - 1:
+            c["time"] = day.times
+            events, self.events = self.events, []
+            self.on_day(day.day, c, events)
+
     def advance(self, t_end_s: float) -> None:
         """Integrate every energy flow from the bus's time up to ``t_end_s``.
 
@@ -421,6 +720,9 @@ class PowerBus:
         """
         t_end_s = min(t_end_s, self.end_s)
         self._clock = max(self._clock, t_end_s)
+        if self._fast:
+            self._fast_advance(t_end_s)
+            return
         if self._ahead is not None:
             self._commit_ahead(t_end_s)
             if self._ahead is not None:
@@ -434,6 +736,9 @@ class PowerBus:
         eta_ch = mp.charger_efficiency
         led = self.ledger
         while self.t_s < t_end_s - EPS_S:
+            if ahead and self._fast_try():
+                self._fast_advance(t_end_s)
+                return
             if ahead and self._smooth and self.motion is None and self.max_piece_s is None and self._look_ahead():
                 self._commit_ahead(t_end_s)
                 if self._ahead is not None:

@@ -80,6 +80,7 @@ class Engine:
             bus.advance(bus.end_s)
             complete = True
         finally:
+            bus.flush()
             self.field.close()  # keep the shading bins computed, even for an interrupted run
             summary = self._summary(bus, _time.perf_counter() - wall0, complete)
             if writer is not None:

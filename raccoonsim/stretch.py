@@ -47,12 +47,13 @@ not smooth: there the scalar step decides. Stopping early is always safe for the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .battery import BatteryParams, BatteryState, StepResult
+from .battery import SECONDS_PER_MONTH, BatteryParams, BatteryState, StepResult
 from .battery import step as battery_step
 
 # A linear recursion is what scipy.signal.lfilter does, but importing scipy.signal costs
@@ -159,6 +160,17 @@ def _rc_path(i: np.ndarray, e: float, c: float, v0: float) -> np.ndarray:
     """y_k = e y_{k-1} + c i_k with y_{-1} = v0: the RC voltage at the end of each step."""
     if _lfilter is not None:
         return _lfilter(np.array([c]), np.array([1.0, -e]), i, zi=np.array([e * v0]))[0]
+    if np.ndim(e) != 0:  # per-step factors: the same scan over the composed affine maps
+        y = c * i
+        y[0] += e[0] * v0
+        a = np.array(e, dtype=float)
+        a[0] = 0.0  # y_0 is complete
+        shift, n = 1, y.size
+        while shift < n and a[shift:].any():
+            y[shift:] = y[shift:] + a[shift:] * y[:-shift]
+            a[shift:] = a[shift:] * a[:-shift]
+            shift *= 2
+        return y
     y = c * i  # log-depth doubling scan (stable: 0 <= e < 1)
     y[0] += e * v0
     shift, ep = 1, e
@@ -230,31 +242,57 @@ def _empty(st: BatteryState, n: int, reason: str) -> StretchResult:
                          np.zeros(0, bool), np.ones(0, bool))
 
 
-def run_stretch(state: BatteryState, power_w, dt_s: float, p: BatteryParams,
-                v_floor: float | None = None) -> StretchResult:
+def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
+                v_floor=None) -> StretchResult:
     """Advance the pack over N steps of ``dt_s`` under requested terminal powers ``power_w[k]``
     (positive charges), as N calls of ``battery.step`` would, up to the first step that is
     not smooth (``k_stop``; see the module docstring). ``v_floor`` as in ``battery.step``
     (default ``p.v_min``). ``state`` may be a bare SOC (a new, rested pack, once).
+
+    ``dt_s`` and ``v_floor`` may also be arrays of N (steps of different lengths, e.g. a grid
+    row split where a move ends; a floor that depends on the loads of each step).
     """
     st = state if isinstance(state, BatteryState) else BatteryState.initial(p, float(state))
     P = np.array(power_w, dtype=float).ravel()
     n_req = P.size
-    dt = float(dt_s)
-    if dt < 0.0:
+    if np.ndim(dt_s) == 0:
+        dt = float(dt_s)
+        dt0 = dt
+    else:
+        dt = np.array(dt_s, dtype=float).ravel()
+        if dt.size != n_req:
+            raise ValueError(f"dt_s has {dt.size} steps for {n_req} powers")
+        dt0 = float(dt[0]) if n_req else 1.0
+        if n_req and dt.min() == dt.max():
+            dt = dt0  # all equal: the scalar path
+    if np.any(np.asarray(dt) < 0.0):
         raise ValueError(f"negative step {dt_s} s")
     if not np.all(np.isfinite(P)):
         raise ValueError("power_w must be finite")
-    floor = p.v_min if v_floor is None else float(v_floor)
+    if v_floor is None:
+        floor = p.v_min
+    elif np.ndim(v_floor) == 0:
+        floor = float(v_floor)
+    else:
+        floor = np.array(v_floor, dtype=float).ravel()
+        if floor.size != n_req:
+            raise ValueError(f"v_floor has {floor.size} steps for {n_req} powers")
+    floor0 = floor if np.ndim(floor) == 0 else float(floor[0]) if n_req else p.v_min
     if n_req == 0:
         return _empty(st, 0, "")
-    if dt == 0.0:
-        return _empty(st, n_req, "dt0")
+    if np.any(np.asarray(dt) == 0.0):
+        zero = np.flatnonzero(np.asarray(dt) == 0.0)
+        if zero[0] == 0:
+            return _empty(st, n_req, "dt0")
+        # the steps before the first zero-length one (the caller steps that one alone)
+        n = int(zero[0])
+        res = run_stretch(st, P[:n], dt[:n], p, floor if np.ndim(floor) == 0 else floor[:n])
+        return res if res.k_stop < n else dataclasses.replace(res, n=n_req, reason="dt0")
     if st.capacity_ah <= 0.0:
         return _empty(st, n_req, "capacity")
     # probe: step 0 with the scalar step (cheap); a stretch that is not smooth from its first
     # step (e.g. every step of a CC or CV phase) costs one scalar step, not an iteration
-    r0 = battery_step(st, float(P[0]), dt, p, v_floor=floor)
+    r0 = battery_step(st, float(P[0]), dt0, p, v_floor=floor0)
     if not r0.feasible or r0.limited or r0.state.charging_enabled != st.charging_enabled:
         why = ("infeasible" if not r0.feasible else r0.limit if r0.limited else "enable")
         return _empty(st, n_req, why)
@@ -262,14 +300,42 @@ def run_stretch(state: BatteryState, power_w, dt_s: float, p: BatteryParams,
         return _run(st, P, dt, p, floor)
 
 
+def _for_dt_array(fast, dt: np.ndarray):
+    """``battery._Fast.for_dt`` for an array of step lengths: the same factors, elementwise."""
+    pairs = []
+    b_sum = 0.0
+    for k in range(2):
+        r, tau = fast._rc[k]
+        if r <= 0.0:
+            continue
+        x = dt / tau
+        e = np.exp(-x)
+        om = -np.expm1(-x)
+        small = x < 1e-3
+        with np.errstate(all="ignore"):
+            g = np.where(small, 0.0, om / x)
+        h = np.where(small, x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0)))),
+                     1.0 - g)
+        g = np.where(small, 1.0 - h, g)
+        pairs.append((k, r, tau, e, om, g, 0.5 * (tau / r), 1.0 + e))
+        b_sum = b_sum + r * h
+    sd = fast._sd_per_month * dt / SECONDS_PER_MONTH
+    return tuple(pairs), b_sum, sd, fast._eta * dt
+
+
+def _cut(x, n: int):
+    """An array's first n steps; a scalar (the same for every step) as it is."""
+    return x if np.ndim(x) == 0 else x[:n]
+
+
 def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: float) -> StretchResult:
     fast = p._fast
     t = _table(p)
-    pairs, b_sum, sd, eta_dt = fast.for_dt(dt)
+    pairs, b_sum, sd, eta_dt = fast.for_dt(dt) if np.ndim(dt) == 0 else _for_dt_array(fast, dt)
     n_req = P.size
     eta = p.coulombic_efficiency
     r_eff = p.r0_ohm + b_sum
-    quadratic = not r_eff <= 0.0
+    quadratic = not np.any(np.asarray(r_eff) <= 0.0)
     q0 = st.capacity_ah
     fade = p.fade_per_full_cycle
     flag0 = st.charging_enabled
@@ -322,6 +388,7 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
 
     def violations(N, Pn, i, s, x, qc, q, ocv_eff, root, kseg):
         """First step that is not smooth (or N) and why."""
+        r_eff_n, sd_n, eta_dt_n, floor_n, dt_n = (_cut(v, N) for v in (r_eff, sd, eta_dt, floor, dt))
         bad = np.zeros(N, dtype=np.int8)
         s, x, i, ocv_eff, root, kseg, Pn = s[:N + 1], x[:N], i[:N], ocv_eff[:N], root[:N], kseg[:N], Pn[:N]
         if not np.isscalar(qc):
@@ -335,17 +402,17 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
                 tol_i = _EPS_I * np.abs(i)
                 bad[chg & (i_cc < i + tol_i)] = 1
                 if quadratic:  # CV binds iff the uncut step mean exceeds v_max
-                    bad[chg & (ocv_eff + i * r_eff > v_max - _EPS_V)] = 2
+                    bad[chg & (ocv_eff + i * r_eff_n > v_max - _EPS_V)] = 2
                 else:
                     bad[chg & (ocv_eff >= v_max - _EPS_V)] = 2
-                i_full = (1.0 - s[:-1] + sd) * qc / eta_dt
+                i_full = (1.0 - s[:-1] + sd_n) * qc / eta_dt_n
                 bad[chg & ((i_full < i + tol_i) | (s[1:] > 1.0))] = 3
         if dis.any():
-            bad[dis & (ocv_eff + i * r_eff < floor + _EPS_V)] = 6
+            bad[dis & (ocv_eff + i * r_eff_n < floor_n + _EPS_V)] = 6
             # contraction of the scalar step's iteration, |dI/dOCV| |dOCV/dI|
-            kappa = np.abs(i) / root * 0.5 * t.slope[kseg] * dt / qc
+            kappa = np.abs(i) / root * 0.5 * t.slope[kseg] * dt_n / qc
             bad[dis & ~(kappa <= _KAPPA_MAX)] = 9
-        bad[x < sd + _EPS_S] = 7
+        bad[x < sd_n + _EPS_S] = 7
         bad[~np.isfinite(i)] = 4
         if q is not None:
             bad[q[:N] <= 0.0] = 8
@@ -399,6 +466,8 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
                 i, i_new, r, P, rp4, p2 = i[sl], i_new[sl], r[sl], P[sl], rp4[sl], p2[sl]
                 s, x, ocv_eff, root, kseg = s[:N + 1], x[sl], ocv_eff[sl], root[sl], kseg[sl]
                 qc = qc if q is None else qc[sl]
+                dt, sd, eta_dt, r_eff, floor, rho = (_cut(v, N) for v in (dt, sd, eta_dt, r_eff, floor, rho))
+                pairs = tuple(tuple(_cut(v, N) for v in pr) for pr in pairs)
         i = _newton(i, i_new, r, root, t.slope[kseg], qc, dt, rho)
     # outputs from the last pass, as the scalar step has them: the current from the last
     # solve, the mean OCV and the paths from the iterate before it (equal to <= 1e-13)
@@ -415,6 +484,7 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
     if k_stop == 0:
         return _empty(st, n_req, reason)
     ks = slice(0, k_stop)
+    dt, sd, r_eff = _cut(dt, k_stop), _cut(sd, k_stop), _cut(r_eff, k_stop)
     i = i_new[ks]
     m = m[ks]
     Pk = P[ks]
@@ -437,6 +507,7 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
     e_rc = np.zeros(k_stop)
     loss_rc = np.zeros(k_stop)
     for (k, r, tau, e, om, g, half_c, ope), (v_a, v_b) in zip(pairs, rc):
+        om, ope = _cut(om, k_stop), _cut(ope, k_stop)
         v0v = v_a[ks]
         v1v = v_b[ks]
         v_rc_end[:, k] = v1v
@@ -479,7 +550,8 @@ def _newton(i, i_new, r, root, slope, qc, dt, rho):
         if n == 0:
             return out
     d = -i_new[:n] / root[:n]  # dI/dOCV_eff (quadratic: -I / sqrt(disc); linear: -I / OCV_eff)
-    gamma = dt / (qc if np.isscalar(qc) else qc[:n])
+    gamma = _cut(dt, n) / (qc if np.isscalar(qc) else qc[:n])
+    rho = _cut(rho, n)
     beta = d * slope[:n]
     alpha = 1.0 / (1.0 - (0.5 * gamma) * beta - rho * d)
     ab = alpha * beta
@@ -511,3 +583,69 @@ def _seq_sum(x0: float, d: np.ndarray) -> np.ndarray:
 
 _REASONS = {1: "cc", 2: "cv", 3: "full", 4: "infeasible", 5: "off", 6: "floor", 7: "soc0", 8: "capacity",
             9: "iteration", 10: "enable"}
+
+
+# ---- whole paths: stretches where smooth, scalar steps where a limit binds -----------------
+@dataclass(frozen=True)
+class PathResult:
+    """Steps [0, n_done) of a path of N requested powers (``run_path``); arrays of n_done.
+
+    ``n_done`` < N only where a discharge is refused (``battery.step`` not feasible): the
+    caller decides what the loads do there. ``limited`` marks steps whose charge the pack
+    cut (CC, CV, full, or charging disabled), ``power_w`` is what it accepted.
+    """
+
+    n_done: int
+    state: BatteryState
+    power_w: np.ndarray
+    soc: np.ndarray
+    voltage_v: np.ndarray
+    voltage_end_v: np.ndarray
+    loss_j: np.ndarray
+    limited: np.ndarray
+    scalar_steps: int
+
+
+def run_path(state: BatteryState, power_w, dt_s, p: BatteryParams, v_floor=None) -> PathResult:
+    """``battery.step`` over every requested power in turn, as a caller stepping one by one
+    would, with the smooth stretches solved together (:func:`run_stretch`).
+
+    While charging is disabled (a terminated charge), a charge request gets no current:
+    such steps are the stretch of the requests with their charge set to zero (the scalar
+    step refuses the charge and rests the pack the same way), up to the step where the
+    charger would re-enable. Stops before the first discharge the pack cannot deliver.
+    """
+    st = state if isinstance(state, BatteryState) else BatteryState.initial(p, float(state))
+    P = np.array(power_w, dtype=float).ravel()
+    n = P.size
+    dt = np.broadcast_to(np.asarray(dt_s, dtype=float), (n,))
+    fl = np.broadcast_to(np.asarray(p.v_min if v_floor is None else v_floor, dtype=float), (n,))
+    acc, soc, v, v_end, loss = (np.empty(n) for _ in range(5))
+    limited = np.zeros(n, dtype=bool)
+    k = 0
+    scalar = 0
+    while k < n:
+        req = P[k:] if st.charging_enabled else np.minimum(P[k:], 0.0)
+        res = run_stretch(st, req, dt[k:], p, fl[k:])
+        j = res.k_stop
+        if j:
+            sl = slice(k, k + j)
+            acc[sl] = res.power_w
+            soc[sl] = res.soc
+            v[sl] = res.voltage_v
+            v_end[sl] = res.voltage_end_v
+            loss[sl] = res.loss_j
+            limited[sl] = P[sl] > res.power_w
+            st = res.state
+            k += j
+        if k >= n:
+            break
+        r = battery_step(st, float(P[k]), float(dt[k]), p, v_floor=float(fl[k]))
+        scalar += 1
+        if not r.feasible:
+            break
+        acc[k], soc[k], v[k], v_end[k], loss[k] = r.power_w, r.soc, r.voltage_v, r.voltage_end_v, r.loss_j
+        limited[k] = r.limited
+        st = r.state
+        k += 1
+    return PathResult(k, st, acc[:k], soc[:k], v[:k], v_end[:k], loss[:k], limited[:k], scalar)

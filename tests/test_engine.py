@@ -361,6 +361,7 @@ def test_rows_taken_ahead_of_the_clock_equal_row_by_row_stepping(overrides, monk
     from raccoonsim.engine import Engine
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", ["simulation.duration_days=3"] + overrides)
+    monkeypatch.setattr(bus_mod.PowerBus, "deferred", False)  # the clock-driven path (deferred: below)
     fast = Engine(sc).run(tmp_path / "a")
     assert fast.bus.stretch_rows > 0.3 * 3 * 1440
     monkeypatch.setattr(bus_mod.PowerBus, "MIN_AHEAD_ROWS", 10**9)  # never look ahead
@@ -376,3 +377,94 @@ def test_rows_taken_ahead_of_the_clock_equal_row_by_row_stepping(overrides, monk
         assert fast.summary[key] == pytest.approx(slow.summary[key], rel=1e-5, abs=1e-9), key
     assert fast.summary["brownouts"] == slow.summary["brownouts"]
     assert abs(fast.summary["energy_balance_error_wh"]) <= 1e-9 * fast.summary["harvested_wh"]
+
+
+@pytest.mark.parametrize("overrides, strict", [
+    (["battery.capacity_ah=4", "battery.initial_soc=0.3"], True),
+    ([], False),
+    (["battery.capacity_ah=0.15", "battery.initial_soc=0.4"], False),
+], ids=["no-limit", "fills", "brownouts"])
+def test_deferred_integration_equals_integrating_as_the_clock_goes(overrides, strict, monkeypatch, tmp_path):
+    """While the pack provably cannot refuse a load, the bus records the clock's intervals and
+    integrates a day's pieces at once; where the bound does not hold (a low pack) it falls back
+    to the row-by-row path. Rows, events and totals must be those of integrating as the clock
+    goes. Where no charge limit binds, only round-off differs ("no-limit"); where the pack
+    fills, the row-by-row path also splits CV-limited rows at each wake-up, which changes the
+    CV taper's discretisation (first order in the step): totals within 1e-3, same decisions."""
+    from raccoonsim import bus as bus_mod
+    from raccoonsim.engine import Engine
+
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", ["simulation.duration_days=3"] + overrides)
+    deferred = Engine(sc).run(tmp_path / "a")
+    monkeypatch.setattr(bus_mod.PowerBus, "deferred", False)
+    clocked = Engine(sc).run(tmp_path / "b")
+    assert clocked.bus.deferred_rows == 0
+    n_rows = 3 * 1440
+    if "brownouts" in str(overrides) or deferred.summary["brownouts"]:
+        assert deferred.summary["brownouts"] > 0
+        assert 0.2 * n_rows < deferred.bus.deferred_rows < 0.95 * n_rows  # both paths ran
+    else:
+        assert deferred.bus.deferred_rows > 0.99 * n_rows  # (the first move raises the bound's P_cap)
+    ta, tb = (pd.read_parquet(tmp_path / d / "timeseries.parquet") for d in "ab")
+    assert len(ta) == len(tb) == n_rows
+    assert (ta["alive"] == tb["alive"]).mean() > 0.99 and (ta["state"] == tb["state"]).mean() > 0.99
+    ea, eb = (pd.read_parquet(tmp_path / d / "events.parquet") for d in "ab")
+    cols = ["decision", "t_s", "position_m"]
+    if strict:
+        assert (ta["state"] == tb["state"]).all()
+        for col in ("soc", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",
+                    "motor_duty", "battery_power_w", "battery_voltage_v"):
+            np.testing.assert_allclose(ta[col], tb[col], rtol=1e-6, atol=1e-9, err_msg=col)
+        pd.testing.assert_frame_equal(ea, eb)
+    else:
+        np.testing.assert_allclose(ta["position_m"], tb["position_m"], atol=1e-9)
+        np.testing.assert_allclose(ta["soc"], tb["soc"], atol=5e-3)
+        # the same decisions in the same places; a brownout may come a row later or earlier
+        # (the CV taper's discretisation moves the SOC by ~1e-3 of a small pack)
+        assert list(ea["decision"]) == list(eb["decision"])
+        np.testing.assert_allclose(ea["position_m"], eb["position_m"], atol=1e-9)
+        np.testing.assert_allclose(ea["t_s"], eb["t_s"], atol=2 * sc.simulation.step_s)
+    rel = 1e-9 if strict else 1e-3
+    for key in ("harvested_wh", "consumed_wh", "motor_wh", "battery_loss_wh", "stored_end_wh", "distance_m"):
+        assert deferred.summary[key] == pytest.approx(clocked.summary[key], rel=rel, abs=1e-9), key
+    assert deferred.summary["brownouts"] == clocked.summary["brownouts"]
+    assert abs(deferred.summary["energy_balance_error_wh"]) <= 1e-9 * deferred.summary["harvested_wh"]
+
+
+def test_the_deferred_bound_never_lets_a_load_be_refused(monkeypatch):
+    """Every time the bus enters deferred integration, the worst case it allows (no sun, the
+    heaviest draw) must keep the pack above the converters' floors: integrate that worst case
+    with the battery model itself and check the floor is not reached."""
+    from raccoonsim import battery as bat
+    from raccoonsim import bus as bus_mod
+    from raccoonsim.stretch import run_path
+
+    seen = []
+    real = bus_mod.PowerBus._fast_enter
+
+    def spy(self):
+        ok = real(self)
+        if ok:
+            seen.append((self.bstate, self._fast_p_cap, self._fast_soc_room, self._fast_q_j))
+        return ok
+
+    monkeypatch.setattr(bus_mod.PowerBus, "_fast_enter", spy)
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", [
+        "simulation.duration_days=3", "battery.capacity_ah=0.15", "battery.initial_soc=0.4"])
+    res = raccoonsim.run(sc)
+    bus = res.bus
+    floor = max(bus.boost.min_input_v, bus.buck.min_input_v)
+    assert len(seen) > 3
+    checked = 0
+    for st, p_cap, room, q_j in seen:
+        # the bound's energy budget, spent at the heaviest draw the bound allows
+        e_budget = room * q_j
+        n = 200
+        dt = e_budget / p_cap / n
+        if dt <= 0:
+            continue
+        path = run_path(st, np.full(n, -p_cap), dt, bus.bp, floor)
+        assert path.n_done == n, (st, p_cap, room)
+        assert min(path.voltage_v.min(), path.voltage_end_v.min()) >= floor
+        checked += 1
+    assert checked > 3

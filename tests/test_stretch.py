@@ -10,7 +10,7 @@ import pytest
 
 from raccoonsim import battery as bat
 from raccoonsim.scenario import Scenario
-from raccoonsim.stretch import run_stretch
+from raccoonsim.stretch import run_path, run_stretch
 
 DT = 60.0
 RTOL = 1e-10
@@ -40,11 +40,14 @@ VARIANTS = {
 }
 
 
-def sequential(st, power, p, v_floor):
+def sequential(st, power, p, v_floor, dt=DT):
     """battery.step in a row up to (and including) the first step that is not smooth."""
     out = []
-    for x in power:
-        r = bat.step(st, float(x), DT, p, v_floor=v_floor)
+    n = len(power)
+    dts = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+    floors = np.broadcast_to(np.asarray(v_floor, dtype=float), (n,))
+    for x, d, f in zip(power, dts, floors):
+        r = bat.step(st, float(x), float(d), p, v_floor=float(f))
         out.append(r)
         if r.limited or not r.feasible or r.state.charging_enabled != st.charging_enabled:
             return out, len(out) - 1
@@ -52,10 +55,10 @@ def sequential(st, power, p, v_floor):
     return out, len(out)
 
 
-def compare(st, power, p, v_floor=4.0, *, exact_stop=True):
+def compare(st, power, p, v_floor=4.0, *, exact_stop=True, dt=DT):
     """Run both; check k_stop and every kept step; return (result, scalar results, worst errors)."""
-    res = run_stretch(st, power, DT, p, v_floor)
-    ref, k_ref = sequential(st, power, p, v_floor)
+    res = run_stretch(st, power, dt, p, v_floor)
+    ref, k_ref = sequential(st, power, p, v_floor, dt)
     if exact_stop:
         assert res.k_stop == k_ref, (res.k_stop, k_ref, res.reason)
     else:
@@ -233,6 +236,37 @@ def hybrid(st, power, p, v_floor):
     return out
 
 
+def test_run_path_equals_scalar_steps_over_days_with_split_rows(p):
+    """run_path over three days of split rows (CC, CV, termination, re-enable, loads) equals
+    battery.step called on every step, and stops before the first refused discharge."""
+    dt = _split_rows(3 * 1440, 5)
+    t = np.cumsum(dt) - dt
+    day = np.clip(np.sin(2 * np.pi * (t / 86400.0 - 0.25)), 0.0, None)
+    power = -0.14 + 9.0 * day ** 1.5
+    power[::11] -= 1.0
+    floors = np.where(power < -0.5, 4.5, 4.0)
+    st = bat.BatteryState.initial(p, 0.4)
+    path = run_path(st, power, dt, p, floors)
+    assert path.n_done == dt.size and path.scalar_steps < dt.size / 4
+    n_limited = 0
+    for k in range(dt.size):
+        r = bat.step(st, float(power[k]), float(dt[k]), p, v_floor=float(floors[k]))
+        assert r.feasible
+        assert path.limited[k] == r.limited, k
+        n_limited += r.limited
+        for f in ("power_w", "soc", "voltage_v", "voltage_end_v"):
+            assert abs(getattr(path, f)[k] - getattr(r, f)) <= 1e-9 * abs(getattr(r, f)) + 1e-12, (f, k)
+        assert abs(path.loss_j[k] - r.loss_j) <= 1e-9 * abs(r.loss_j) + 1e-9
+        st = r.state
+    assert n_limited > 100  # the afternoons are full: the 'off' and CV steps are exercised
+    assert abs(path.state.soc - st.soc) <= 1e-12
+    # a draw the pack cannot deliver: the path stops just before it
+    power2 = np.full(50, -0.2)
+    power2[30] = -1e4
+    stop = run_path(bat.BatteryState.initial(p, 0.5), power2, 60.0, p, 4.0)
+    assert stop.n_done == 30
+
+
 def test_hybrid_days_match_the_scalar_path(p):
     """Three days: PV bumps (CC, CV, termination), night loads, a brownout-sized draw."""
     t = np.arange(3 * 1440) * DT
@@ -256,6 +290,69 @@ def test_hybrid_days_match_the_scalar_path(p):
         for f in ENERGY:
             assert abs(getattr(a, f) - getattr(b, f)) <= RTOL * abs(getattr(b, f)) + turnover, f
         assert a.state.charging_enabled == b.state.charging_enabled
+
+
+# ---- steps of different lengths (rows split where a move starts or ends) -------------------
+def _split_rows(n_rows, seed):
+    """Step lengths of n_rows one-minute rows, a third of them split in two at a random point."""
+    rng = np.random.default_rng(seed)
+    dts = []
+    for _ in range(n_rows):
+        if rng.random() < 0.33:
+            a = float(rng.uniform(0.5, 59.5))
+            dts += [a, DT - a]
+        else:
+            dts.append(DT)
+    return np.array(dts)
+
+
+def test_variable_steps_match_the_scalar_steps(p):
+    dt = _split_rows(600, 1)
+    t = np.cumsum(dt) - dt
+    day = np.clip(np.sin(2 * np.pi * (t / 86400.0 - 0.25)), 0.0, None)
+    power = -0.14 + 1.5 * day
+    power[::7] -= 2.5  # moves: a motor load on some steps
+    res, _, _ = compare(bat.BatteryState.initial(p, 0.3), power, p, 4.0, dt=dt)
+    assert res.k_stop == dt.size and res.reason == ""
+
+
+def test_variable_steps_and_floors_stop_where_the_scalar_stops(p):
+    dt = _split_rows(400, 2)
+    power = np.full(dt.size, -0.2)
+    power[200:] = -30.0  # a draw the pack cannot sustain above its floor for long
+    floors = np.where(power < -1.0, 7.0, 4.0)
+    res, _, _ = compare(bat.BatteryState.initial(p, 0.5), power, p, floors, dt=dt)
+    assert 0 < res.k_stop < dt.size and res.reason in ("floor", "infeasible")
+
+
+def test_variable_steps_into_cv_and_termination(p):
+    dt = _split_rows(300, 3)
+    st = bat.BatteryState.initial(p, 0.97)
+    res, _, _ = compare(st, np.full(dt.size, 8.0), p, 4.0, dt=dt)
+    assert res.reason in ("cc", "cv", "full") and res.k_stop < dt.size
+
+
+def test_a_zero_length_step_ends_the_stretch_before_it(p):
+    dt = np.array([60.0, 30.0, 0.0, 60.0])
+    res = run_stretch(bat.BatteryState.initial(p, 0.5), [-0.2] * 4, dt, p, 4.0)
+    assert res.k_stop == 2 and res.reason == "dt0"
+    ref, _ = sequential(bat.BatteryState.initial(p, 0.5), [-0.2] * 2, p, 4.0, dt[:2])
+    assert abs(res.soc[-1] - ref[-1].soc) <= 1e-12
+
+
+def test_the_per_step_rc_scan_equals_the_recursion():
+    from raccoonsim.stretch import _rc_path
+
+    rng = np.random.default_rng(4)
+    i = rng.normal(size=1000)
+    e = rng.uniform(0.0, 0.999, size=1000)
+    c = rng.uniform(0.0, 0.1, size=1000)
+    y, ref = _rc_path(i, e, c, 0.3), []
+    v = 0.3
+    for k in range(1000):
+        v = e[k] * v + c[k] * i[k]
+        ref.append(v)
+    assert np.allclose(y, ref, rtol=1e-12, atol=1e-15)
 
 
 # ---- timing (printed, not asserted) --------------------------------------------------------
