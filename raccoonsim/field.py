@@ -18,6 +18,7 @@ zero on a horizontal panel). Values on the grid are evaluated at interval centre
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,8 +53,21 @@ def wire_positions_m(length_m: float, spacing_m: float) -> np.ndarray:
     return np.linspace(0.0, length_m, n)
 
 
+def _rows(obj, sl: slice):
+    """A dataclass of per-step arrays (``SunSky``, ``PlaneOfArray``) cut to the steps ``sl``."""
+    return dataclasses.replace(obj, **{f.name: getattr(obj, f.name)[sl] for f in dataclasses.fields(obj)
+                                       if getattr(obj, f.name) is not None})
+
+
 class PowerField:
-    """Builds the canopy once, then yields the field one day at a time."""
+    """Builds the canopy once, then yields the field one day at a time.
+
+    The sky and the open-sky plane of array are computed for several days at once (up to
+    ``CHUNK_ROWS`` steps: pvlib's calls cost ~5 ms each whatever their length, a third of a
+    day's field at one-minute steps), the canopy and the panel a day at a time.
+    """
+
+    CHUNK_ROWS = 16384
 
     def __init__(self, sc: Scenario, canopy_rng: np.random.Generator,
                  weather_seed: np.random.SeedSequence | None = None):
@@ -67,6 +81,7 @@ class PowerField:
         self.views = canopy_mod.sky_view(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
         self.sky = weather_mod.Sky(sc, weather_seed)
+        self._chunk: dict[int, tuple] = {}  # day -> (sun, poa) of the chunk being handed out
 
     def close(self) -> None:
         """Save newly computed shading bins to the cache."""
@@ -84,15 +99,40 @@ class PowerField:
     def n_days(self) -> int:
         return -(-self.total_steps // self.steps_per_day)
 
+    def _day_steps(self, day: int) -> tuple[int, int]:
+        k0 = day * self.steps_per_day
+        return k0, min(self.steps_per_day, self.total_steps - k0)
+
     def day(self, day: int) -> DayField:
         """The field for simulated day ``day`` (0-based), truncated at the run's end."""
-        total_steps = self.total_steps
-        k0 = day * self.steps_per_day
-        n = min(self.steps_per_day, total_steps - k0)
+        k0, n = self._day_steps(day)
         offsets = (k0 + np.arange(n)) * self.step_s
-        starts = self.start + pd.to_timedelta(offsets, unit="s")
-        centres = starts + pd.Timedelta(seconds=self.step_s / 2.0)
-        return self.field_at(pd.DatetimeIndex(centres), day, float(k0 * self.step_s), pd.DatetimeIndex(starts))
+        starts = pd.DatetimeIndex(self.start + pd.to_timedelta(offsets, unit="s"))
+        centres = pd.DatetimeIndex(starts + pd.Timedelta(seconds=self.step_s / 2.0))
+        if day not in self._chunk:
+            self._sky_chunk(day)
+        sun, poa = self._chunk.pop(day)
+        return self._field(sun, poa, centres, day, float(k0 * self.step_s), starts)
+
+    def _sky_chunk(self, day: int) -> None:
+        """Sky and open-sky plane of array for the days from ``day`` on, a chunk at a time."""
+        n_days = max(1, self.CHUNK_ROWS // self.steps_per_day)
+        days = range(day, min(day + n_days, self.n_days()))
+        k0, _ = self._day_steps(day)
+        k_end = sum(self._day_steps(d)[1] for d in days) + k0
+        centres = pd.DatetimeIndex(self.start + pd.to_timedelta((np.arange(k0, k_end) + 0.5) * self.step_s, unit="s"))
+        splits = [self._day_steps(d)[0] - k0 for d in days]
+        sun = self.sky.day(centres, self.step_s, splits)
+        poa = self._poa(sun)
+        self._chunk = {}
+        for d, a in zip(days, splits):
+            sl = slice(a, a + self._day_steps(d)[1])
+            self._chunk[d] = (_rows(sun, sl), _rows(poa, sl))
+
+    def _poa(self, sun: solar.SunSky) -> solar.PlaneOfArray:
+        sc = self.sc
+        return solar.plane_of_array(sun, sc.panel.tilt_deg, sc.panel.azimuth_deg, sc.weather.albedo,
+                                    model=sc.weather.transposition)
 
     def leaf_factor(self, times: pd.DatetimeIndex) -> float:
         """The canopy's leaf factor at the middle of ``times`` (local day of year)."""
@@ -101,10 +141,13 @@ class PowerField:
 
     def field_at(self, centres: pd.DatetimeIndex, day: int = 0, t0_s: float = 0.0,
                  starts: pd.DatetimeIndex | None = None) -> DayField:
-        sc = self.sc
+        """The field at any step centres (one day's worth: one leaf factor)."""
         sun = self.sky.day(centres, self.step_s)
-        poa = solar.plane_of_array(sun, sc.panel.tilt_deg, sc.panel.azimuth_deg, sc.weather.albedo,
-                                   model=sc.weather.transposition)
+        return self._field(sun, self._poa(sun), centres, day, t0_s, starts)
+
+    def _field(self, sun: solar.SunSky, poa: solar.PlaneOfArray, centres: pd.DatetimeIndex, day: int,
+               t0_s: float, starts: pd.DatetimeIndex | None) -> DayField:
+        sc = self.sc
         f = self.leaf_factor(centres)
         t_beam = self.shading.lookup(sun.azimuth_deg, sun.elevation_deg, f)  # (n_t, n_x)
         svf = self.views.fraction(f)

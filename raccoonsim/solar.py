@@ -32,6 +32,66 @@ import pvlib
 from .scenario import Scenario
 
 
+
+# ---- solar position at many timestamps ---------------------------------------------------------
+#: [s] knot spacing of :func:`solar_position`'s interpolation (aligned to the Unix epoch)
+SUN_KNOT_S = 900.0
+
+
+def solar_position(times: pd.DatetimeIndex, latitude_deg: float, longitude_deg: float, altitude_m: float,
+                   temperature_c: float = 12.0, knot_s: float = SUN_KNOT_S) -> pd.DataFrame:
+    """pvlib's NREL SPA (``spa_python``, numpy), evaluated on knots ``knot_s`` apart and
+    interpolated to ``times``: the same columns as ``pvlib.solarposition.get_solarposition``
+    (``apparent_zenith``, ``zenith``, ``apparent_elevation``, ``elevation``, ``azimuth``).
+
+    SPA costs ~5 us per timestamp, mostly the heliocentric and nutation series, which vary
+    over days; the sun's direction varies smoothly over hours. So the *unrefracted*
+    topocentric direction is taken as a unit vector (east, north, up) at the knots and
+    interpolated with the 4-point (cubic) Lagrange formula, renormalised, and the refraction
+    is then applied per timestamp with SPA's own formula
+    (``pvlib.spa.atmospheric_refraction_correction``, which has a kink near the horizon that
+    must not be interpolated across). For a direction that turns at most at the Earth's rate
+    (omega = 7.3e-5 rad/s), the cubic's error is of order (omega h)^4 * 3/128: ~2e-7 deg for
+    15-minute knots. ``tests/test_solar.py`` checks <= 0.001 deg against SPA at three
+    latitudes; ``benchmarks/bench_run.py`` reports the maximum over a year. pvlib has no such
+    interpolating mode (its ``nrel_numba`` needs numba; ``ephemeris`` is ~0.01 deg off),
+    hence this function. Fewer than 64 timestamps: SPA directly.
+    """
+    times = pd.DatetimeIndex(times)
+    pressure = pvlib.atmosphere.alt2pres(altitude_m)
+    if len(times) < 64:
+        sp = pvlib.solarposition.spa_python(times, latitude_deg, longitude_deg, altitude_m, pressure=pressure,
+                                            temperature=temperature_c)
+        return sp[["apparent_zenith", "zenith", "apparent_elevation", "elevation", "azimuth"]]
+    t = times.as_unit("ns").asi8.astype(np.float64) / 1e9 if times.tz is not None else \
+        times.tz_localize("UTC").as_unit("ns").asi8.astype(np.float64) / 1e9
+    i0 = int(np.floor(t.min() / knot_s)) - 1
+    i1 = int(np.floor(t.max() / knot_s)) + 3
+    knots_s = np.arange(i0, i1 + 1) * knot_s
+    knots = pd.DatetimeIndex(pd.to_datetime(knots_s, unit="s", utc=True))
+    sp = pvlib.solarposition.spa_python(knots, latitude_deg, longitude_deg, altitude_m, pressure=pressure,
+                                        temperature=temperature_c)
+    el = np.radians(sp["elevation"].to_numpy(dtype=float))
+    az = np.radians(sp["azimuth"].to_numpy(dtype=float))
+    vec = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])  # (3, n_knots)
+    u = t / knot_s - i0
+    k = np.floor(u).astype(np.int64)
+    f = u - k  # in [0, 1): between knots k and k + 1 (k >= 1 and k + 2 < n_knots by construction)
+    w_m1 = -f * (f - 1.0) * (f - 2.0) / 6.0
+    w_0 = (f + 1.0) * (f - 1.0) * (f - 2.0) / 2.0
+    w_1 = -(f + 1.0) * f * (f - 2.0) / 2.0
+    w_2 = (f + 1.0) * f * (f - 1.0) / 6.0
+    v = vec[:, k - 1] * w_m1 + vec[:, k] * w_0 + vec[:, k + 1] * w_1 + vec[:, k + 2] * w_2
+    v /= np.sqrt((v * v).sum(axis=0))
+    elevation = np.degrees(np.arcsin(np.clip(v[2], -1.0, 1.0)))
+    azimuth = np.degrees(np.arctan2(v[0], v[1])) % 360.0
+    refraction = pvlib.spa.atmospheric_refraction_correction(pressure / 100.0, temperature_c, elevation, 0.5667)
+    apparent = elevation + refraction
+    return pd.DataFrame({"apparent_zenith": 90.0 - apparent, "zenith": 90.0 - elevation,
+                         "apparent_elevation": apparent, "elevation": elevation, "azimuth": azimuth},
+                        index=times)
+
+
 @dataclass(frozen=True)
 class SunSky:
     """Sun geometry, open-sky irradiance on a horizontal plane and the air, per time step."""

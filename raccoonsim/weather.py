@@ -49,6 +49,7 @@ import pvlib
 
 from .errors import ScenarioError
 from .scenario import Clouds, Scenario
+from . import solar
 from .solar import SunSky
 
 #: Below this interval-mean clear-sky irradiance [W/m2] an hour's clear-sky index is not used.
@@ -234,15 +235,18 @@ def _location(sc: Scenario) -> pvlib.location.Location:
 
 
 def sun_position(sc: Scenario, times: pd.DatetimeIndex) -> pd.DataFrame:
-    """pvlib's solar position (NREL SPA, numpy) at ``times``."""
-    return _location(sc).get_solarposition(times, temperature=sc.weather.air_temperature_c)
+    """pvlib's solar position (NREL SPA) at ``times``, interpolated between 15-minute knots
+    (:func:`raccoonsim.solar.solar_position`: within 1e-5 deg of SPA)."""
+    s = sc.site
+    return solar.solar_position(times, s.latitude_deg, s.longitude_deg, s.altitude_m,
+                                temperature_c=sc.weather.air_temperature_c)
 
 
 def clear_sky(sc: Scenario, times: pd.DatetimeIndex, solpos: pd.DataFrame | None = None) -> pd.DataFrame:
     """Ineichen clear-sky ``ghi``, ``dni``, ``dhi`` at ``times``."""
     loc = _location(sc)
     if solpos is None:
-        solpos = loc.get_solarposition(times, temperature=sc.weather.air_temperature_c)
+        solpos = sun_position(sc, times)
     return loc.get_clearsky(times, model="ineichen", solar_position=solpos,
                             linke_turbidity=sc.weather.linke_turbidity)
 
@@ -283,7 +287,9 @@ class Sky:
             self._states = markov_states(np.asarray(sc.weather.clouds.transition_per_hour), n_hours,
                                          np.random.default_rng(chain_seed))
 
-    def day(self, centres: pd.DatetimeIndex, step_s: float) -> SunSky:
+    def day(self, centres: pd.DatetimeIndex, step_s: float, day_starts: list[int] | None = None) -> SunSky:
+        """The sky at ``centres``: one simulated day, or several whose first steps are at the
+        indices ``day_starts`` (the clouds are drawn a day at a time, seeded by the day)."""
         sc = self.sc
         sp = sun_position(sc, centres)
         cs = clear_sky(sc, centres, sp)
@@ -297,7 +303,10 @@ class Sky:
             dhi = cs["dhi"].to_numpy(dtype=float)
         else:
             if self.model == "clouds":
-                kt, kb = self._cloud_indices(centres, step_s)
+                bounds = list(day_starts or [0]) + [n]
+                parts = [self._cloud_indices(centres[a:b], step_s) for a, b in zip(bounds[:-1], bounds[1:])]
+                kt = np.concatenate([q[0] for q in parts])
+                kb = np.concatenate([q[1] for q in parts])
             else:
                 kt, kb, t_file, w_file = self._file_indices(centres)
                 tair = np.where(np.isfinite(t_file), t_file, tair)
