@@ -119,6 +119,7 @@ class PowerBus:
         self.soc = sc.battery.initial_soc
         self.soc0 = self.soc
         self._draws: dict[tuple[float, float], tuple[float, float]] = {}
+        self._moves: dict[tuple[float, float, int], mot.MoveSummary] = {}
         self._smooth = True  # the last scalar step met no limit: a stretch ahead is worth trying
         self._ahead: _Ahead | None = None  # rows integrated ahead of the clock, not yet committed
         self._clock = 0.0  # the latest time advance() was asked for
@@ -228,7 +229,12 @@ class PowerBus:
         if abs(dx) < 1e-12 or not self.alive:
             return 0.0
         self._drop_ahead()
-        ms = mot.move_profile(self.position_m, float(target_m), self.wire, motor)
+        key = (self.position_m, float(target_m), id(motor))
+        ms = self._moves.get(key)
+        if ms is None:  # a search revisits the same points: the same moves recur
+            if len(self._moves) > 65536:
+                self._moves.clear()
+            ms = self._moves[key] = mot.move_profile(self.position_m, float(target_m), self.wire, motor)
         dur = float(ms.duration_s)
         self.settle_from_w = self.true_panel_w(self.t_s)  # where the tracker is now, settled or not
         self.motion = _Motion(self.t_s, self.position_m, math.copysign(abs(dx) / dur, dx), self.t_s + dur,

@@ -145,25 +145,46 @@ class PowerField:
         sun = self.sky.day(centres, self.step_s)
         return self._field(sun, self._poa(sun), centres, day, t0_s, starts)
 
+    #: rows of the canopy and panel models evaluated together (bounds the temporaries: at
+    #: one-second steps a day is 86,400 rows x the wire's positions)
+    BLOCK_ROWS = 8192
+
     def _field(self, sun: solar.SunSky, poa: solar.PlaneOfArray, centres: pd.DatetimeIndex, day: int,
                t0_s: float, starts: pd.DatetimeIndex | None) -> DayField:
         sc = self.sc
         f = self.leaf_factor(centres)
-        t_beam = self.shading.lookup(sun.azimuth_deg, sun.elevation_deg, f)  # (n_t, n_x)
         svf = self.views.fraction(f)
         hor = self.views.horizon(f)
-        e_poa = (poa.beam_w_m2[:, None] * t_beam + poa.circumsolar_w_m2[:, None] * t_beam
-                 + poa.isotropic_w_m2[:, None] * svf[None, :] + poa.horizon_w_m2[:, None] * hor[None, :])
-        if sc.panel.tilt_deg > 0 and sc.weather.albedo > 0:
-            # ground-reflected: the open-sky value scaled by the light that reaches the ground
-            beam_h = sun.dni_w_m2 * np.maximum(np.cos(np.radians(sun.zenith_deg)), 0.0)
-            ground_light = beam_h * t_beam.mean(axis=1) + sun.dhi_w_m2 * svf.mean()
-            with np.errstate(divide="ignore", invalid="ignore"):
-                scale = np.where(sun.ghi_w_m2 > 0, ground_light / sun.ghi_w_m2, 0.0)
-            e_poa = e_poa + (poa.ground_diffuse_w_m2 * scale)[:, None]
-        e_poa = np.maximum(e_poa, 0.0)
-        t_cell = solar.cell_temperature_c(e_poa, sun.air_temperature_c[:, None], sun.wind_speed_m_s[:, None])
-        pv = solar.pv_power_w(sc, e_poa, t_cell)
+        ground = sc.panel.tilt_deg > 0 and sc.weather.albedo > 0
+        n_t, n_x = len(centres), self.positions_m.size
+        # rows with no light at all (night): the panel model at zero irradiance, computed once
+        lit_w = poa.beam_w_m2 + poa.circumsolar_w_m2 + poa.isotropic_w_m2 + poa.horizon_w_m2
+        if ground:
+            lit_w = lit_w + poa.ground_diffuse_w_m2
+        lit = np.flatnonzero(lit_w > 0)
+        pv = np.empty((n_t, n_x))
+        dark = np.setdiff1d(np.arange(n_t), lit, assume_unique=True)
+        if dark.size:
+            zero = np.zeros((dark.size, n_x))
+            pv[dark] = solar.pv_power_w(sc, zero, solar.cell_temperature_c(
+                zero, sun.air_temperature_c[dark, None], sun.wind_speed_m_s[dark, None]))
+        for b in range(0, lit.size, self.BLOCK_ROWS):
+            rows = lit[b:b + self.BLOCK_ROWS]
+            t_beam = self.shading.lookup(sun.azimuth_deg[rows], sun.elevation_deg[rows], f)  # (rows, n_x)
+            e_poa = ((poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows])[:, None] * t_beam
+                     + poa.isotropic_w_m2[rows, None] * svf[None, :] + poa.horizon_w_m2[rows, None] * hor[None, :])
+            if ground:
+                # ground-reflected: the open-sky value scaled by the light that reaches the ground
+                beam_h = sun.dni_w_m2[rows] * np.maximum(np.cos(np.radians(sun.zenith_deg[rows])), 0.0)
+                ground_light = beam_h * t_beam.mean(axis=1) + sun.dhi_w_m2[rows] * svf.mean()
+                ghi = sun.ghi_w_m2[rows]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    scale = np.where(ghi > 0, ground_light / ghi, 0.0)
+                e_poa += (poa.ground_diffuse_w_m2[rows] * scale)[:, None]
+            np.maximum(e_poa, 0.0, out=e_poa)
+            t_cell = solar.cell_temperature_c(e_poa, sun.air_temperature_c[rows, None],
+                                              sun.wind_speed_m_s[rows, None])
+            pv[rows] = solar.pv_power_w(sc, e_poa, t_cell)
         return DayField(day=day, t0_s=t0_s, step_s=self.step_s,
                         times=starts if starts is not None else centres,
                         positions_m=self.positions_m, pv_mpp_w=pv, sun_elevation_deg=sun.elevation_deg)

@@ -601,6 +601,11 @@ def tracked_power_at_w(available_w, params: MpptParams, peak_power_w: float | No
 
 def unsettled_power_w(previous_w, settled_w, elapsed_s, settling_s: float):
     """Panel power ``elapsed_s`` after a change of operating point (linear climb)."""
+    if isinstance(elapsed_s, float) and isinstance(settled_w, float) and isinstance(previous_w, float):
+        if settling_s <= 0 or elapsed_s >= settling_s:
+            return settled_w
+        frac = max(elapsed_s / settling_s, 0.0)
+        return previous_w + (settled_w - previous_w) * frac
     if settling_s <= 0:
         return np.asarray(settled_w, dtype=float)
     frac = np.clip(np.asarray(elapsed_s, dtype=float) / settling_s, 0.0, 1.0)

@@ -155,6 +155,8 @@ def read_panel_power(sensor: Ina219, panel_power_w, panel_voltage_v, high_side: 
     passes the shunt (at the defaults, 2 W at 5.97 V: 0.335 A, 11 mW or 0.56 % less). The
     ``ideal`` sensor reads the panel power itself. Floats give a float, arrays an array.
     """
+    if isinstance(panel_power_w, float) and isinstance(panel_voltage_v, float):  # one reading: floats
+        return _read_one(sensor, panel_power_w, panel_voltage_v, high_side)
     p = np.asarray(panel_power_w, dtype=float)
     v = np.asarray(panel_voltage_v, dtype=float)
     cur = np.divide(p, v, out=np.zeros(np.broadcast(p, v).shape), where=v > 0)
@@ -164,3 +166,24 @@ def read_panel_power(sensor: Ina219, panel_power_w, panel_voltage_v, high_side: 
         v_bus = v - cur * sensor.params.shunt_ohm if high_side else v
         out = sensor.read_many(v_bus, cur).power_w
     return float(out) if out.ndim == 0 else out
+
+
+def _read_one(sensor: Ina219, p: float, v: float, high_side: bool) -> float:
+    """``read_panel_power`` of one reading in float arithmetic: the same expressions, and the
+    same draws from the generator (``normal()`` of one value equals ``normal(size=1)``)."""
+    cur = p / v if v > 0 else 0.0
+    q = sensor.params
+    if q.model == "ideal":
+        return p
+    v_bus = v - cur * q.shunt_ohm if high_side else v
+    rng = sensor.rng
+    n_sh = rng.normal(0.0, q.shunt_noise_v)
+    n_bus = rng.normal(0.0, q.bus_noise_v)
+    g = 1.0 + q.gain_error
+    code_sh = round((g * cur * q.shunt_ohm + q.shunt_offset_v + n_sh) / SHUNT_LSB_V)  # half to even, as np.rint
+    code_bus = round((g * v_bus + n_bus) / BUS_LSB_V)
+    code_sh = min(max(code_sh, -q.shunt_max_code), q.shunt_max_code)
+    code_bus = min(max(code_bus, 0), q.bus_max_code)
+    shunt_v = code_sh * SHUNT_LSB_V
+    bus_v = code_bus * BUS_LSB_V
+    return float(bus_v * (shunt_v / q.shunt_ohm))

@@ -431,3 +431,28 @@ def test_shunt_loss_is_i_squared_r():
                                [(2.0 / 5.97) ** 2 * 0.1, 0.0, 0.001], rtol=1e-12)
     ideal = sensors.Ina219Params.from_scenario(Sensor(model="ideal"))
     assert sensors.shunt_loss_w(2.0, 5.97, ideal) == 0.0
+
+
+def test_one_reading_in_floats_equals_the_array_reading():
+    """read_panel_power of floats (the engine's path) equals the array path reading for
+    reading, with the same draws from the same generator (saturation included)."""
+    from raccoonsim.scenario import Sensor
+
+    rng = np.random.default_rng(3)
+    powers = np.concatenate([rng.uniform(0.0, 2.5, 300), [0.0, 1e-6, 40.0]])
+    volts = np.concatenate([rng.uniform(0.0, 7.0, 300), [0.0, 5.0, 30.0]])
+    for settings in ({}, {"pga_gain": 1}, {"model": "ideal"}):
+        sensor_params = Sensor(**settings)
+        a = sensors.Ina219.from_scenario(sensor_params, np.random.default_rng(11))
+        b = sensors.Ina219.from_scenario(sensor_params, np.random.default_rng(11))
+        one = [sensors.read_panel_power(a, float(p), float(v)) for p, v in zip(powers, volts)]
+        many = [float(sensors.read_panel_power(b, np.array([p]), np.array([v]))[0]) for p, v in zip(powers, volts)]
+        assert all(isinstance(x, float) for x in one)
+        assert one == many, settings
+
+
+def test_unsettled_power_in_floats_equals_the_array_formula():
+    for prev, new, el in [(0.5, 1.5, 0.0), (0.5, 1.5, 0.01), (1.5, 0.5, 0.03), (1.0, 2.0, 1.0), (1.0, 2.0, -1.0)]:
+        got = mppt.unsettled_power_w(prev, new, el, 0.024)
+        ref = float(mppt.unsettled_power_w(np.array(prev), np.array(new), np.array(el), 0.024))
+        assert isinstance(got, float) and got == pytest.approx(ref, rel=1e-15, abs=1e-15)
