@@ -80,6 +80,43 @@ def _end_to_end_s(days: float, cache_dir: str) -> float:
         return time.perf_counter() - t0
 
 
+def _run_cold(sc) -> float:
+    """``_run`` with an empty shading cache (a fresh cache directory)."""
+    old = os.environ.get("RACCOONSIM_CACHE_DIR")
+    os.environ["RACCOONSIM_CACHE_DIR"] = tempfile.mkdtemp(prefix="raccoonsim-bench-cold-")
+    try:
+        return _run(sc)
+    finally:
+        os.environ["RACCOONSIM_CACHE_DIR"] = old
+
+
+def _sun_error_deg(sc) -> tuple[float, float, float]:
+    """Max angle between raccoonsim's interpolated sun and pvlib's SPA over the run's step
+    centres, and the two computations' times [deg, s, s]."""
+    import numpy as np
+    import pandas as pd
+    import pvlib
+
+    from raccoonsim.solar import solar_position
+
+    s = sc.site
+    n = int(sc.simulation.duration_days * 86400 / sc.simulation.step_s)
+    times = sc.start_timestamp() + pd.to_timedelta((pd.RangeIndex(n) + 0.5) * sc.simulation.step_s, unit="s")
+    t0 = time.perf_counter()
+    ref = pvlib.solarposition.get_solarposition(times, s.latitude_deg, s.longitude_deg, s.altitude_m,
+                                                temperature=sc.weather.air_temperature_c)
+    t1 = time.perf_counter()
+    got = solar_position(times, s.latitude_deg, s.longitude_deg, s.altitude_m, sc.weather.air_temperature_c)
+    t2 = time.perf_counter()
+
+    def unit(df):
+        el, az = np.radians(df["apparent_elevation"].to_numpy()), np.radians(df["azimuth"].to_numpy())
+        return np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])
+
+    cos = np.clip((unit(ref) * unit(got)).sum(axis=0), -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos)).max()), t1 - t0, t2 - t1
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5)
@@ -96,26 +133,43 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores, Python {platform.python_version()}, {platform.platform()}")
     print(f"raccoonsim {raccoonsim.__version__}, scenario {SCENARIO.name}, medians of {reps}\n")
     figures = {"machine": {"cores": os.cpu_count(), "python": platform.python_version()}, "runs": []}
-    print(f"{'days':>5} {'run s':>8} {'pvlib s':>8} {'ratio':>6} {'days/s':>7} {'peak RSS MB':>12}")
+    print(f"{'days':>5} {'run s':>8} {'pvlib s':>8} {'ratio':>6} {'cold s':>7} {'cold ratio':>10} "
+          f"{'days/s':>7} {'peak RSS MB':>12}")
     for days in days_list:
         sc = raccoonsim.load_scenario(SCENARIO, days=days)
         _run(sc)  # warm the shading cache and the imports
-        runs, bases = [], []
-        for _ in range(reps):  # alternate, so both see the same machine load
+        runs, bases, colds = [], [], []
+        for i in range(reps):  # alternate, so both see the same machine load
             runs.append(_run(sc))
             bases.append(_baseline(sc))
-        r, b = statistics.median(runs), statistics.median(bases)
+            if i < 3:
+                colds.append(_run_cold(sc))
+        r, b, c = statistics.median(runs), statistics.median(bases), statistics.median(colds)
         rss = _child_peak_rss_mb(days, cache)
-        figures["runs"].append({"days": days, "run_s": r, "baseline_s": b, "ratio": r / b, "days_per_s": days / r,
-                                "peak_rss_mb": rss})
-        print(f"{days:>5} {r:>8.2f} {b:>8.3f} {r / b:>6.1f} {days / r:>7.1f} {rss:>12.0f}")
+        figures["runs"].append({"days": days, "run_s": r, "baseline_s": b, "ratio": r / b, "cold_s": c,
+                                "cold_ratio": c / b, "days_per_s": days / r, "peak_rss_mb": rss})
+        print(f"{days:>5} {r:>8.2f} {b:>8.3f} {r / b:>6.2f} {c:>7.2f} {c / b:>10.2f} {days / r:>7.1f} {rss:>12.0f}")
+    runs = {f["days"]: f for f in figures["runs"]}
+    if 28 in runs and max(runs) > 28:
+        top = max(runs)
+        print(f"\ncost {top} d / 28 d: {runs[top]['run_s'] / runs[28]['run_s']:.1f} (days: {top / 28:.1f}); "
+              f"peak RSS {top} d / 28 d: {runs[top]['peak_rss_mb'] / runs[28]['peak_rss_mb']:.2f}")
+    err, t_spa, t_fast = _sun_error_deg(raccoonsim.load_scenario(SCENARIO, days=max(days_list)))
+    figures["sun"] = {"max_error_deg": err, "spa_s": t_spa, "interpolated_s": t_fast}
+    print(f"solar position over {max(days_list)} d: max error {err:.1e} deg against SPA "
+          f"({t_fast:.2f} s against SPA's {t_spa:.2f} s)")
     print("\nend to end (`raccoonsim run --no-plot`, process start to exit):")
     for days in (28, 365) if not args.quick else (28,):
         cold_dir = tempfile.mkdtemp(prefix="raccoonsim-cold-")
         cold = _end_to_end_s(days, cold_dir)
-        warm = statistics.median(_end_to_end_s(days, cold_dir) for _ in range(max(1, reps // 2)))
+        warm = statistics.median(_end_to_end_s(days, cold_dir) for _ in range(reps))
         figures.setdefault("end_to_end", []).append({"days": days, "cold_s": cold, "warm_s": warm})
         print(f"  {days:>4} days: cold cache {cold:.2f} s, warm {warm:.2f} s")
+    # one-second steps
+    sc1 = raccoonsim.load_scenario(SCENARIO, ["simulation.step_s=1"], days=2 if args.quick else 28)
+    t1 = statistics.median(_run(sc1) for _ in range(1 if args.quick else 3))
+    figures["step_1s"] = {"days": sc1.simulation.duration_days, "run_s": t1}
+    print(f"\n{sc1.simulation.duration_days:g} days at simulation.step_s = 1: {t1:.1f} s")
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2))
 

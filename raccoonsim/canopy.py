@@ -491,6 +491,33 @@ def table_key(raster: CanopyRaster | None, points_xyz: np.ndarray, az_step_deg: 
     return h.hexdigest()[:32]
 
 
+def sky_view_cached(raster: CanopyRaster | None, points_xyz: np.ndarray) -> SkyView:
+    """:func:`sky_view`, read from the shading cache directory if an earlier run saved it
+    (keyed like the shading table; written atomically; a damaged or unwritable cache only
+    costs the computation, ~0.2 s for the default canopy)."""
+    where = cache_dir()
+    if raster is None or where is None:
+        return sky_view(raster, points_xyz)
+    path = where / f"skyview-{table_key(raster, points_xyz, 0.0, 0.0)}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            view = SkyView(hemisphere_t=z["hemisphere_t"], horizon_t=z["horizon_t"])
+        if view.hemisphere_t.shape[1] == view.horizon_t.shape[1] == np.asarray(points_xyz).shape[0]:
+            return view
+    except Exception:  # absent or damaged: compute it
+        pass
+    view = sky_view(raster, points_xyz)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".skyview-", suffix=".npz")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, hemisphere_t=view.hemisphere_t, horizon_t=view.horizon_t)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return view
+
+
 @dataclass
 class ShadingTable:
     """Leaf-on beam transmittance over (sun azimuth, sun elevation, wire position), filled lazily.

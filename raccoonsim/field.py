@@ -78,7 +78,7 @@ class PowerField:
         self.positions_m = wire_positions_m(sc.wire.length_m, sc.simulation.position_step_m)
         self.points_xyz = canopy_mod.wire_points_xyz(sc.wire, self.positions_m)
         self.raster = canopy_mod.canopy_for_scenario(sc.canopy, sc.wire, canopy_rng)
-        self.views = canopy_mod.sky_view(self.raster, self.points_xyz)
+        self.views = canopy_mod.sky_view_cached(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
         self.sky = weather_mod.Sky(sc, weather_seed)
         self._chunk: dict[int, tuple] = {}  # day -> (sun, poa) of the chunk being handed out

@@ -933,3 +933,28 @@ def test_unknown_cec_module_is_a_validation_error():
     with pytest.raises(ScenarioError) as e:
         scenario_from_dict({"panel": {"model": "cec", "cec_module": "No_Such_Module_123"}})
     assert e.value.key == "panel.cec_module"
+
+
+def test_the_sky_view_is_cached_beside_the_shading_table(tmp_path, monkeypatch):
+    from raccoonsim import canopy as cm
+
+    monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
+    from raccoonsim.scenario import Scenario
+
+    sc = Scenario()
+    raster = cm.canopy_for_scenario(sc.canopy, sc.wire, np.random.default_rng(2))
+    pts = np.array([[5.0, 0.0, 10.0], [15.0, 0.0, 10.0], [25.0, 0.0, 10.0]])
+    first = cm.sky_view_cached(raster, pts)
+    assert list(tmp_path.glob("skyview-*.npz"))
+    ref = cm.sky_view(raster, pts)
+    np.testing.assert_array_equal(first.hemisphere_t, ref.hemisphere_t)
+    calls = []
+    monkeypatch.setattr(cm, "sky_view", lambda *a, **k: calls.append(1))
+    second = cm.sky_view_cached(raster, pts)
+    assert not calls  # read, not recomputed
+    np.testing.assert_array_equal(second.horizon_t, ref.horizon_t)
+    # a damaged file is recomputed, not an error
+    for f in tmp_path.glob("skyview-*.npz"):
+        f.write_bytes(b"not a zip")
+    monkeypatch.setattr(cm, "sky_view", lambda *a, **k: ref)
+    assert cm.sky_view_cached(raster, pts) is ref
