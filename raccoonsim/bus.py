@@ -120,6 +120,10 @@ class PowerBus:
         self.soc0 = self.soc
         self._draws: dict[tuple[float, float], tuple[float, float]] = {}
         self._moves: dict[tuple[float, float, int], mot.MoveSummary] = {}
+        pos = pfield.positions_m
+        self._dx = float(pos[-1] - pos[0]) / (pos.size - 1) if pos.size > 1 else 1.0
+        if pos.size < 2 or pos[0] != 0.0 or np.abs(np.diff(pos) - self._dx).max() > 1e-9 * max(self._dx, 1.0):
+            raise ValueError("internal: the field's positions must be evenly spaced from 0")
         self._smooth = True  # the last scalar step met no limit: a stretch ahead is worth trying
         self._ahead: _Ahead | None = None  # rows integrated ahead of the clock, not yet committed
         self._clock = 0.0  # the latest time advance() was asked for
@@ -266,16 +270,28 @@ class PowerBus:
         """Available MPP power at the robot's position at time ``t_s``."""
         k = min(int((t_s + EPS_S) // self.step_s), self.n_total - 1)
         row = self._row_field(k)
-        return float(np.interp(self.position_at(t_s), self.field.positions_m, row))
+        pos = self.field.positions_m
+        x = self.position_at(t_s)
+        # linear interpolation between the two positions around x (np.interp's clamping),
+        # written out: the positions are evenly spaced, and np.interp costs ~3 us a call
+        n = pos.size - 1
+        u = x / self._dx
+        j = int(u)
+        if j >= n:
+            return float(row[n]) if x >= pos[n] else float(row[n - 1] + (row[n] - row[n - 1]) * (u - (n - 1)))
+        if j < 0 or x <= 0.0:
+            return float(row[0])
+        return float(row[j] + (row[j + 1] - row[j]) * (u - j))
 
-    def tracked_w(self, t_s: float) -> float:
+    def tracked_w(self, t_s: float, available_w: float | None = None) -> float:
         """Settled MPPT panel power at the robot's position at time ``t_s``."""
-        return float(mppt_mod.tracked_power_at_w(self.available_w(t_s), self.mp))
+        a = self.available_w(t_s) if available_w is None else available_w
+        return float(mppt_mod.tracked_power_at_w(a, self.mp))
 
-    def true_panel_w(self, t_s: float) -> float:
+    def true_panel_w(self, t_s: float, available_w: float | None = None) -> float:
         """The panel power now, unsettled if the MPPT has not caught up since the last move."""
-        return float(mppt_mod.unsettled_power_w(self.settle_from_w, self.tracked_w(t_s), t_s - self.settle_t_s,
-                                                self.mp.settling_s))
+        return float(mppt_mod.unsettled_power_w(self.settle_from_w, self.tracked_w(t_s, available_w),
+                                                t_s - self.settle_t_s, self.mp.settling_s))
 
     def measure(self, t_s: float) -> float:
         """What the policy reads: the INA219's power reading of the (maybe unsettled) panel power.
@@ -284,8 +300,9 @@ class PowerBus:
         charger's status pin tells the firmware when a full pack curtails the harvest, so it
         reads the tracker's power, not the curtailed one.
         """
-        p = self.true_panel_w(t_s)
-        return float(sensors.read_panel_power(self.sensor, p, self.mp.panel_voltage_at(self.available_w(t_s))))
+        a = self.available_w(t_s)
+        p = self.true_panel_w(t_s, a)
+        return float(sensors.read_panel_power(self.sensor, p, float(self.mp.panel_voltage_at(a))))
 
     # ---- integration -------------------------------------------------------------------
     def _draw_w(self, logic_out: float, motor_out: float) -> float:

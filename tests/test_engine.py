@@ -468,3 +468,20 @@ def test_the_deferred_bound_never_lets_a_load_be_refused(monkeypatch):
         assert min(path.voltage_v.min(), path.voltage_end_v.min()) >= floor
         checked += 1
     assert checked > 3
+
+
+def test_available_power_is_the_linear_interpolation_of_the_field_row():
+    """The bus's scalar lookup (written out for the evenly spaced positions) equals np.interp
+    of the day's row, inside the wire, at its ends and at the positions themselves."""
+    res = raccoonsim.run(raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", days=1))
+    bus = res.bus
+    day = bus._day
+    pos = bus.field.positions_m
+    rng = np.random.default_rng(0)
+    xs = np.concatenate([rng.uniform(0, pos[-1], 200), pos[:5], pos[-5:], [0.0, pos[-1]]])
+    for x in xs:
+        k = int(rng.integers(0, day.n_steps))
+        bus.motion, bus.position_m = None, float(x)
+        got = bus.available_w(k * bus.step_s + 1.0)
+        ref = float(np.interp(x, pos, day.pv_mpp_w[k]))
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-15), x
