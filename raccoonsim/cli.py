@@ -283,6 +283,20 @@ def plot_control(
     return 0
 
 
+@app.command()
+def report(
+    run_dir: Path = typer.Argument(..., help="A run's output directory (from raccoonsim run)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="HTML file (default: RUN_DIR/report.html)."),
+) -> int:
+    """Write a self-contained HTML report of a finished run: SOC and voltage, energy per day, position
+    over the power field, the STS searches' convergence, the summary."""
+    from .report import write_report
+
+    path = write_report(run_dir, out)
+    _console().print(f"wrote {path}", markup=False)
+    return 0
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")) -> None:
     if version:
