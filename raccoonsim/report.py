@@ -272,8 +272,8 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
                          + (f" ({e(note.reason)})" if note.reason else "")
                          + ": the robot's position over the whole run, coloured by the panel power "
                            "where it was (pv_power_w).")
-    parts = [f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-             f"<title>raccoonsim report: {e(name)}</title><style>{CSS}</style></head><body>",
+    parts = [(f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+              f"<title>raccoonsim report: {e(name)}</title><style>{CSS}</style></head><body>"),
              f"<h1>raccoonsim report: {e(name)}</h1>",
              f"<p>policy <b>{e(str(summary.get('policy', '?')))}</b>, {_fmt(summary.get('sim_days'))} simulated days, "
              f"energy-positive: <b>{'yes' if summary.get('energy_positive') else 'NO'}</b>"

@@ -48,7 +48,7 @@ def run_dir(tmp_path_factory):
 def _cli_subprocess(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", *args],
-                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=120, check=False)
 
 
 def _decoded_images(page: str) -> list[np.ndarray]:
@@ -135,7 +135,7 @@ def test_daily_energy_and_summary_tables_match_the_outputs(run_dir, tmp_path, ca
     assert 0 < expected["2025-06-01"][0] and 0 < expected["2025-06-02"][0]  # a morning and an afternoon of sun
 
     table = {r[0]: (r[1], r[2]) for r in _table_rows(page, "summary-table")}
-    for k, v in summary.items():
+    for k in summary:
         if k != "provenance":
             assert k in table, k
     assert table["harvested_wh"][1] == "Wh" and table["min_voltage_v"][1] == "V"
@@ -193,3 +193,22 @@ def test_a_missing_summary_through_the_console_script(run_dir, tmp_path):
     assert proc.returncode == 2
     _one_line_error(proc.stderr, "summary.json")
     assert proc.stdout == ""
+
+
+def test_the_recreated_field_is_the_runs_own(tmp_path):
+    """The report re-creates the first day's field from summary.json alone: the same as the run's
+    (seeded clouds and canopy included)."""
+    import raccoonsim
+    from raccoonsim.report import recreate_first_day_field
+
+    path = ROOT / "scenarios" / "crystal-cove-clouds-28d.yaml"
+    sc = raccoonsim.load_scenario(path, days=1)
+    result = raccoonsim.run(sc, out_dir=tmp_path / "run", source=str(path))
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    fd, note = recreate_first_day_field(summary)
+    assert note.recreated and fd is not None
+    own = result.bus.first_day
+    assert (fd.times == own.times).all()
+    np.testing.assert_array_equal(fd.positions_m, own.positions_m)
+    np.testing.assert_allclose(fd.pv_mpp_w, own.pv_mpp_w, rtol=1e-12, atol=0)
+    assert own.pv_mpp_w.max() > 0.1
