@@ -11,6 +11,7 @@ Exit codes: 0 ok; 1 ``check`` found a scenario that is not energy-positive; 2 ba
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import shutil
 import signal
 import sys
@@ -97,7 +98,9 @@ def _terminate_as_interrupt():
             signal.signal(signal.SIGTERM, previous)
 
 
-RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png"}
+RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png",
+             "report.html"}
+RUN_FILE_PATTERNS = ("control-move-*.png",)  # written into a run directory by `plot control`
 
 
 def _check_replaceable(d: Path) -> None:
@@ -106,7 +109,8 @@ def _check_replaceable(d: Path) -> None:
         return
     if not d.is_dir():
         raise ScenarioError(str(d), None, "--out exists and is not a directory")
-    foreign = sorted(p.name for p in d.iterdir() if p.name not in RUN_FILES)
+    foreign = sorted(p.name for p in d.iterdir() if p.name not in RUN_FILES
+                     and not any(fnmatch.fnmatch(p.name, pat) for pat in RUN_FILE_PATTERNS))
     if foreign:
         raise ScenarioError(str(d), None, f"--out holds files that are not a raccoonsim run's "
                                           f"(e.g. {foreign[0]!r}); choose another directory")
