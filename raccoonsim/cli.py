@@ -1,4 +1,4 @@
-"""Command line: ``raccoonsim run | check | validate | plot field``.
+"""Command line: ``raccoonsim run | check | validate | compare | plot field | plot control``.
 
 Thin by design: each command parses, calls the public API, prints, and returns an exit code.
 ``main(argv) -> int`` is the entry point the tests call; errors a user can cause become one
@@ -16,6 +16,8 @@ import signal
 import sys
 from pathlib import Path
 from typing import Any, Optional
+
+import numpy as np
 
 import typer
 from rich.console import Console
@@ -193,6 +195,54 @@ def validate(
             continue
         _console().print(f"ok: {path} ({sc.name})", markup=False)
     return 2 if bad else 0
+
+
+@app.command()
+def compare(
+    scenario: Path = typer.Argument(..., help="Scenario YAML file."),
+    policies: str = typer.Option("paper_sts,stationary,periodic_sweep,oracle", "--policies",
+                                 help="Comma-separated policy kinds to run on the same scenario."),
+    days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", "-o",
+                                       help="Output directory (default: out/<scenario file stem>-compare)."),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+) -> int:
+    """Run several policies on the same scenario; write comparison.parquet and comparison.png."""
+    from . import compare as cmp
+    from .output import provenance
+    from .sts import POLICIES
+
+    kinds = [k.strip() for k in policies.split(",") if k.strip()]
+    unknown = [k for k in kinds if k not in POLICIES]
+    if not kinds or unknown:
+        what = f"unknown policy {unknown[0]!r}" if unknown else "no policy given"
+        raise ScenarioError("--policies", None, f"{what}; choose from {', '.join(POLICIES)}")
+    if len(set(kinds)) != len(kinds):
+        raise ScenarioError("--policies", None, "a policy is named twice")
+    sc = load_scenario(scenario, set_, days=days)
+    out_dir = out if out is not None else Path("out") / f"{scenario.stem}-compare"
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(str(out_dir), None, "--out exists and is not a directory")
+    err = _console(stderr=True)
+    df = cmp.compare(sc, kinds, source=str(scenario),
+                     on_done=lambda k, s: err.print(f"{k}: {s['sim_days']:.1f} days in {s['wall_s']:.1f} s"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    meta = provenance(sc.to_dict(), str(scenario))
+    meta["policies"] = kinds
+    cmp.write_parquet(df, out_dir / "comparison.parquet", meta)
+    cmp.comparison_png(df, out_dir / "comparison.png", f"{sc.name}: {sc.simulation.duration_days:g} days")
+    t = Table(title=f"{sc.name}  ({scenario}, {sc.simulation.duration_days:g} days)", header_style="bold")
+    heads = ["policy", "harvested Wh", "motor Wh", "net Wh", "of oracle", "distance m", "min SOC", "energy-positive"]
+    for h in heads:
+        t.add_column(h, justify="left" if h == "policy" else "right")
+    for r in df.itertuples():
+        frac = "-" if np.isnan(r.oracle_fraction) else f"{r.oracle_fraction:.1%}"
+        t.add_row(r.policy, f"{r.harvested_wh:.2f}", f"{r.motor_wh:.3f}", f"{r.net_wh:.2f}", frac,
+                  f"{r.distance_m:.0f}", f"{r.min_soc:.3f}", "yes" if r.energy_positive else "NO")
+    _console().print(t)
+    _console().print("net = harvested - motor - logic (at the loads' rails)")
+    _console().print(f"wrote {out_dir}/comparison.parquet, comparison.png")
+    return 0
 
 
 plot_app = typer.Typer(no_args_is_help=True, help="Figures of a scenario's environment (PNG).")

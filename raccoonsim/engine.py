@@ -103,7 +103,8 @@ class Engine:
     def _controller(self, env: simpy.Environment, bus: PowerBus):
         sc = self.sc
         while True:
-            policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m)
+            world = self._world(env, bus) if sts.needs_world(sc.policy.kind) else None
+            policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m, world=world)
             gen = policy.run()
             boot = bus.boots
             result: Any = None
@@ -132,6 +133,22 @@ class Engine:
             while not bus.alive:
                 yield env.timeout(sc.policy.check_period_s)
                 bus.advance(env.now)
+
+    def _world(self, env: simpy.Environment, bus: PowerBus):
+        """The oracle's read-only view: the clock, the day's true field, the harvest and the move costs."""
+        from . import converters as conv
+        from . import mppt as mppt_mod
+        from .policies import World
+
+        def day_field(t_s: float):
+            bus._row_field(min(int(t_s // bus.step_s), bus.n_total - 1))  # loads the day if not yet
+            return bus._day
+
+        def move_cost(x0_m: float, x1_m: float) -> tuple[float, float]:
+            ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
+            return float(ms.duration_s), float(conv.drawn_w(ms.mean_power_w, bus.boost)) * float(ms.duration_s)
+
+        return World(lambda: float(env.now), day_field, lambda a: mppt_mod.tracked_power_at_w(a, bus.mp), move_cost)
 
     # ---- summary -----------------------------------------------------------------------
     def _summary(self, bus: PowerBus, wall_s: float, complete: bool) -> dict[str, Any]:

@@ -542,9 +542,12 @@ class Robot(_Section):
 class Policy(_Section):
     """Where on the wire the robot goes, and when: the solar-tracking policy."""
 
-    kind: Literal["paper_sts", "stationary"] = _f("paper_sts", "-", PAPER,
-                                                  "`paper_sts`: the paper's solar-tracking algorithm. "
-                                                  "`stationary`: never moves.")
+    kind: Literal["paper_sts", "stationary", "periodic_sweep", "oracle"] = _f(
+        "paper_sts", "-", PAPER,
+        "`paper_sts`: the paper's solar-tracking algorithm. `stationary`: never moves. "
+        "`periodic_sweep`: traverses the whole wire every `sweep_period_s` and parks at the best reading. "
+        "`oracle`: knows the true power field and plans the day's moves by dynamic programming "
+        "(an upper bound for scoring the others; see docs/policies.md).")
     power_threshold_w: float = _f(0.05, "W", PAPER + ": P0 > 0.05 W means sun around",
                                   "Below this measured power the robot sleeps.", ge=0)
     drop_fraction: float = _f(0.2, "-", PAPER + ": condition A, 20 % below G_best",
@@ -563,6 +566,17 @@ class Policy(_Section):
     wait_s: float = _f(0.05, "s", PAPER + ": T_p >= 50 ms for the MPPT", "Wait after a move before measuring.", ge=0)
     check_period_s: float = _f(1500.0, "s", PAPER + ": trials 25 minutes apart",
                                "Period of the wake-ups that check P0 and condition A.", gt=0, le=86400)
+    sweep_period_s: float = _f(3600.0, "s", "assumption: an hour, about twice the time a sweep of the 30 m wire takes",
+                               "`periodic_sweep`: time parked between the end of one sweep and the start of the next.",
+                               gt=0, le=86400)
+    sweep_step_m: float = _f(1.0, "m", "assumption: narrower than a sun fleck (crowns of 2.5-5 m radius)",
+                             "`periodic_sweep`: spacing of the readings along a sweep.", gt=0)
+    oracle_epoch_s: float = _f(300.0, "s", "assumption: finer than the 25 min wake-ups, coarser than a 1 m move (60 s)",
+                               "`oracle`: spacing of the decision epochs of its plan (the time grid).",
+                               gt=0, le=86400)
+    oracle_position_step_m: float = _f(1.0, "m", "assumption: narrower than a sun fleck",
+                                       "`oracle`: spacing of the positions it plans over (the position grid).",
+                                       gt=0)
 
 
 class Scenario(_Section):

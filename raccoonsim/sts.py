@@ -1,4 +1,4 @@
-"""Policies: the paper's solar-tracking algorithm (STS) and a stationary robot.
+"""Policies: the paper's solar-tracking algorithm (STS) and a stationary robot (more in :mod:`raccoonsim.policies`).
 
 A policy is a generator that yields commands and receives their results:
 
@@ -52,6 +52,8 @@ class State(str, Enum):
     HOLD = "hold"
     SEARCH = "search"
     RETURN = "return"
+    SWEEP = "sweep"
+    MOVE = "move"
 
 
 @dataclass(frozen=True)
@@ -213,9 +215,25 @@ class PaperSTS(_Base):
             yield Wait(self.p.check_period_s)
 
 
-POLICIES = {"paper_sts": PaperSTS, "stationary": Stationary}
+POLICIES: dict[str, type] = {"paper_sts": PaperSTS, "stationary": Stationary}
+
+from . import policies as _policies  # noqa: E402,F401  (builds on the classes above; registers its own)
 
 
-def make_policy(params: PolicyParams, length_m: float, start_m: float) -> _Base:
-    """The policy named by ``params.kind`` (a registry, not an if-chain)."""
-    return POLICIES[params.kind](params, length_m, start_m)
+def needs_world(kind: str) -> bool:
+    """Whether the policy ``kind`` reads the true world (the oracle): the engine hands it a World."""
+    return bool(getattr(POLICIES[kind], "needs_world", False))
+
+
+def make_policy(params: PolicyParams, length_m: float, start_m: float, world=None) -> _Base:
+    """The policy named by ``params.kind`` (a registry, not an if-chain).
+
+    ``world`` (a :class:`raccoonsim.policies.World`) is given only to a policy that
+    ``needs_world``; every other policy sees only its own readings.
+    """
+    cls = POLICIES[params.kind]
+    if needs_world(params.kind):
+        if world is None:
+            raise ValueError(f"policy {params.kind!r} needs a World handle")
+        return cls(params, length_m, start_m, world)
+    return cls(params, length_m, start_m)

@@ -1,0 +1,270 @@
+"""periodic_sweep, the oracle's dynamic programme, and ``raccoonsim compare``.
+
+The sweep is driven by a fake robot (no SimPy) whose power profile is known, so the
+positions it must visit and where it must park are worked out by hand below. The oracle's
+DP is checked against a hand-worked plan and against a brute-force enumeration of every
+plan on a tiny field, valued by an independent scalar integration of the same model.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from raccoonsim import sts
+from raccoonsim.policies import plan_day
+from raccoonsim.scenario import Policy
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
+L = 30.0
+
+
+class TimedFake:
+    """Answers Measure with profile(x, t); a Move takes 60 s per metre (1 m/min); Wait advances t."""
+
+    def __init__(self, policy, profile):
+        self.policy, self.profile = policy, profile
+        self.gen = policy.run()
+        self.x, self.t, self.reply = policy.position_m, 0.0, None
+        self.log: list = []
+        self.readings: list[tuple[float, float, float]] = []  # (t, x, p)
+
+    def until_wait(self, duration_s: float, max_commands: int = 10_000) -> list:
+        """Run until a Wait of ``duration_s``; return the commands up to and including it."""
+        start = len(self.log)
+        for _ in range(max_commands):
+            cmd = self.gen.send(self.reply)
+            self.log.append(cmd)
+            if isinstance(cmd, sts.Measure):
+                self.reply = float(self.profile(self.x, self.t))
+                self.readings.append((self.t, self.x, self.reply))
+            elif isinstance(cmd, sts.Move):
+                self.t += 60.0 * abs(cmd.target_m - self.x)
+                self.x = self.reply = cmd.target_m
+            elif isinstance(cmd, sts.Wait):
+                self.t += cmd.duration_s
+                self.reply = None
+                if cmd.duration_s == duration_s:
+                    return self.log[start:]
+        raise AssertionError(f"no Wait({duration_s}) came")
+
+
+def gaussian(peak, amp=0.9):
+    return lambda x, t: 0.1 + amp * math.exp(-0.5 * ((x - peak) / 5.0) ** 2)
+
+
+def moves(cmds):
+    return [c.target_m for c in cmds if isinstance(c, sts.Move)]
+
+
+def sweep_policy(start, **kw):
+    return sts.make_policy(Policy(kind="periodic_sweep", **kw), L, start)
+
+
+# ---- periodic_sweep ------------------------------------------------------------------------
+def test_sweep_visits_whole_wire_and_parks_at_best_reading():
+    pol = sweep_policy(2.0)
+    bot = TimedFake(pol, gaussian(17.3))
+    cmds = bot.until_wait(3600.0)
+    m = moves(cmds)
+    # nearer end first (0), then 1 m steps to 30, then back to the best reading: 17
+    # (of the readings at whole metres, 17 is nearest the peak at 17.3)
+    np.testing.assert_allclose(m[:-1], np.arange(0.0, 31.0), atol=1e-9)
+    assert m[-1] == pytest.approx(17.0, abs=1e-9)
+    assert bot.x == pytest.approx(17.0, abs=1e-9)
+    # every move is followed by the MPPT wait before its reading
+    for a, b, c in zip(cmds, cmds[1:], cmds[2:]):
+        if isinstance(a, sts.Move) and a is not cmds[-2]:
+            assert b == sts.Wait(pol.p.wait_s) and isinstance(c, sts.Measure)
+    assert pol.x_best_m == pytest.approx(17.0) and pol.g_best_w == pytest.approx(gaussian(17.3)(17.0, 0))
+
+
+def test_sweep_from_the_b_end_with_a_coarse_step():
+    pol = sweep_policy(25.0, sweep_step_m=4.0)
+    bot = TimedFake(pol, gaussian(17.3))
+    m = moves(bot.until_wait(3600.0))
+    # nearer end is B (30); 30 / 4 -> 8 steps of 3.75 m down to 0; the nearest reading
+    # to 17.3 is at 18.75 (1.45 m away; 15 is 2.3 m away)
+    expected = [30.0, 26.25, 22.5, 18.75, 15.0, 11.25, 7.5, 3.75, 0.0, 18.75]
+    np.testing.assert_allclose(m, expected, atol=1e-9)
+
+
+def test_sweep_parks_at_what_it_measured_not_the_best_now():
+    # the sun fleck is at 5 m (1.0 W) until t = 600 s, then a weaker one (0.8 W peak) at 25 m.
+    # From 2 m: at 0 m at t = 120 s, at x m at 120 + 60 x s: the readings up to 7 m see the first
+    # fleck, from 8 m on the second. The best reading is at 5 m (1.0 W), though at the end of
+    # the sweep 25 m is the brighter place.
+    first, second = gaussian(5.0), gaussian(25.0, amp=0.7)
+    bot = TimedFake(sweep_policy(2.0), lambda x, t: first(x, t) if t < 600.0 else second(x, t))
+    m = moves(bot.until_wait(3600.0))
+    assert m[-1] == pytest.approx(5.0, abs=1e-9)
+    assert max(p for _, _, p in bot.readings) == pytest.approx(1.0)
+
+
+def test_sweep_sleeps_at_night_and_sweeps_in_the_morning():
+    light = {"on": False}
+    pol = sweep_policy(2.0, check_period_s=900.0, sweep_period_s=3600.0)
+    bot = TimedFake(pol, lambda x, t: gaussian(17.3)(x, t) if light["on"] else 0.01)
+    for _ in range(3):
+        assert moves(bot.until_wait(900.0)) == []
+        assert pol.state == sts.State.SLEEP
+    light["on"] = True
+    cmds = bot.until_wait(3600.0)
+    assert len(moves(cmds)) == 32 and pol.sweeps == 1
+    # parked: the next thing after the hour's wait is one reading, then a new sweep
+    cmds = bot.until_wait(3600.0)
+    assert isinstance(cmds[0], sts.Measure) and pol.sweeps == 2
+
+
+# ---- the oracle's dynamic programme --------------------------------------------------------
+def test_dp_hand_worked_plan():
+    # two columns: 0 m dark, 1 m lit at 1 W all along; one-minute rows, epochs a minute apart,
+    # a move of 1 m takes 60 s and costs 10 J. Best: go at once. During the move the midpoint
+    # (30 s, 0.5 m) sees 0.5 W: 30 J; then hold 1 m from 60 s to 300 s: 240 J; minus 10 J.
+    h = np.array([[0.0, 1.0]] * 5)
+    plan = plan_day(h, 60.0, 1.0, 0.0, 300.0, 0.0, np.array([0.0, 1.0]), 60.0,
+                    lambda a, b: (60.0 * abs(b - a), 10.0 * abs(b - a)))
+    assert plan.value_j == pytest.approx(260.0, abs=1e-9)
+    assert plan.moves == [(0.0, 1.0)]
+
+
+def test_dp_stays_when_moving_costs_more_than_it_gains():
+    # same field, but the move costs 300 J: more than the 270 J it could gain
+    h = np.array([[0.0, 1.0]] * 5)
+    plan = plan_day(h, 60.0, 1.0, 0.0, 300.0, 0.0, np.array([0.0, 1.0]), 60.0,
+                    lambda a, b: (60.0 * abs(b - a), 300.0))
+    assert plan.moves == [] and plan.value_j == 0.0
+
+
+def _brute_force(h, step_s, dx_m, t0_s, t_end_s, x0_m, grid_m, epoch_s, move_cost):
+    """Best value over every sequence of decisions, each valued by a scalar integration."""
+    P = sorted(set(float(g) for g in grid_m) | {float(x0_m)})
+    cols = dx_m * np.arange(h.shape[1])
+
+    def power(t, x):  # W at time t, position x; zero from the horizon on
+        if t >= t_end_s:
+            return 0.0
+        r = int(t // step_s)
+        return float(np.interp(x, cols, h[r]))
+
+    def hold(x, ta, tb):  # exact integral of the row-wise constant power at x
+        e, t = 0.0, ta
+        tb = min(tb, t_end_s)
+        while t < tb - 1e-12:
+            r_end = (math.floor(t / step_s + 1e-12) + 1) * step_s
+            seg = min(r_end, tb) - t
+            e += power(t + 1e-9, x) * seg
+            t += seg
+        return e
+
+    def travel(xa, xb, t, d):  # midpoint of each step_s slice of the move
+        e, s = 0.0, 0.0
+        while s < d - 1e-12:
+            s1 = min(s + step_s, d)
+            mid = (s + s1) / 2
+            e += power(t + mid, xa + (xb - xa) * mid / d) * (s1 - s)
+            s = s1
+        return e
+
+    n_epochs = math.ceil((t_end_s - t0_s) / epoch_s - 1e-9)
+    best = -math.inf
+
+    def go(k, x, value):
+        nonlocal best
+        if k >= n_epochs:
+            best = max(best, value)
+            return
+        t = t0_s + k * epoch_s
+        for y in P:
+            if y == x:
+                go(k + 1, x, value + hold(x, t, t + epoch_s))
+                continue
+            d, e = move_cost(x, y)
+            o = max(1, math.ceil(d / epoch_s - 1e-9))
+            v = travel(x, y, t, d) + hold(y, t + d, t + o * epoch_s) - e
+            go(k + o, y, value + v)
+
+    go(0, float(x0_m), 0.0)
+    return best
+
+
+@pytest.mark.parametrize("seed, j_per_m", [(0, 20.0), (1, 20.0), (2, 20.0), (3, 1.0), (4, 1.0)])
+def test_dp_equals_brute_force(seed, j_per_m):
+    rng = np.random.default_rng(seed)
+    h = rng.uniform(0.0, 1.0, size=(12, 4))  # 12 one-minute rows, columns at 0, 1, 2, 3 m
+    grid = np.array([0.0, 1.5, 3.0])
+
+    def cost(a, b):  # 1 m/min, j_per_m plus 5 J to start (cheap moves: plans with several)
+        return 60.0 * abs(b - a), j_per_m * abs(b - a) + 5.0
+
+    # start at 0.5 m (off the grid), 30 s into a row; horizon mid-row at 630 s: 5 epochs of 120 s
+    args = (h, 60.0, 1.0, 30.0, 630.0, 0.5, grid, 120.0, cost)
+    plan = plan_day(*args)
+    assert plan.value_j == pytest.approx(_brute_force(*args), rel=1e-9, abs=1e-9)
+
+
+# ---- raccoonsim compare --------------------------------------------------------------------
+COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "distance_m", "min_soc",
+           "energy_positive"]
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    # a 10 Ah pack from half full cannot fill in two days: no policy is curtailed, so the
+    # oracle's bound applies (a full pack curtails the harvest, which no plan can bound)
+    out = tmp_path_factory.mktemp("cmp") / "cmp"
+    proc = subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", "compare", str(DEFAULT), "--days", "2",
+                           "--policies", "paper_sts,stationary,periodic_sweep,oracle", "--out", str(out),
+                           "--set", "battery.capacity_ah=10", "--set", "battery.initial_soc=0.5"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return out, proc, pd.read_parquet(out / "comparison.parquet")
+
+
+def test_compare_writes_columns_and_png(compared):
+    out, proc, df = compared
+    assert list(df.columns) == COLUMNS
+    assert list(df["policy"]) == ["paper_sts", "stationary", "periodic_sweep", "oracle"]
+    assert (out / "comparison.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "oracle" in proc.stdout and "net" in proc.stdout
+    assert df.loc[df.policy == "stationary", "distance_m"].item() == 0.0
+    assert df.loc[df.policy == "stationary", "motor_wh"].item() == 0.0
+    # two days of the 0.12 W logic load: 5.76 Wh, whatever the policy (no brownouts here)
+    logic = df.harvested_wh - df.motor_wh - df.net_wh
+    np.testing.assert_allclose(logic, 2 * 24 * 0.12, rtol=1e-9)
+
+
+def test_oracle_nets_the_most(compared):
+    _, _, df = compared
+    net = df.set_index("policy")["net_wh"]
+    for name in ("paper_sts", "stationary", "periodic_sweep"):
+        assert net["oracle"] >= net[name], (name, net.to_dict())
+    assert df.loc[df.policy == "oracle", "oracle_fraction"].item() == pytest.approx(1.0)
+
+
+def test_compare_unknown_policy_is_one_line_error(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", "compare", str(DEFAULT), "--days", "1",
+                           "--policies", "paper_sts,telepathy", "--out", str(tmp_path / "x")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert "--policies" in lines[0] and "telepathy" in lines[0]
+    assert not (tmp_path / "x").exists()
+
+
+def test_compare_without_oracle_gives_nan_fraction(tmp_path):
+    from raccoonsim.cli import main
+
+    out = tmp_path / "c"
+    assert main(["compare", str(DEFAULT), "--days", "1", "--policies", "stationary", "--out", str(out)]) == 0
+    df = pd.read_parquet(out / "comparison.parquet")
+    assert df["oracle_fraction"].isna().all()
