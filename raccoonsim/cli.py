@@ -232,13 +232,15 @@ def compare(
     cmp.write_parquet(df, out_dir / "comparison.parquet", meta)
     cmp.comparison_png(df, out_dir / "comparison.png", f"{sc.name}: {sc.simulation.duration_days:g} days")
     t = Table(title=f"{sc.name}  ({scenario}, {sc.simulation.duration_days:g} days)", header_style="bold")
-    heads = ["policy", "harvested Wh", "motor Wh", "net Wh", "of oracle", "distance m", "min SOC", "energy-positive"]
+    heads = ["policy", "harvested Wh", "motor Wh", "net Wh", "of oracle", "distance m", "min SOC", "energy-positive",
+             "curtailed Wh"]
     for h in heads:
         t.add_column(h, justify="left" if h == "policy" else "right")
     for r in df.itertuples():
         frac = "-" if np.isnan(r.oracle_fraction) else f"{r.oracle_fraction:.1%}"
         t.add_row(r.policy, f"{r.harvested_wh:.2f}", f"{r.motor_wh:.3f}", f"{r.net_wh:.2f}", frac,
-                  f"{r.distance_m:.0f}", f"{r.min_soc:.3f}", "yes" if r.energy_positive else "NO")
+                  f"{r.distance_m:.0f}", f"{r.min_soc:.3f}", "yes" if r.energy_positive else "NO",
+                  f"{r.curtailed_wh:.2f}")
     _console().print(t)
     _console().print("net = harvested - motor - logic (at the loads' rails)")
     _console().print(f"wrote {out_dir}/comparison.parquet, comparison.png")

@@ -13,6 +13,8 @@ noise), with only ``policy.kind`` changed. Per policy (columns of ``comparison.p
     distance_m       distance travelled
     min_soc          lowest state of charge
     energy_positive  no brownout, no motor stop, SOC and voltage above the floor throughout
+    curtailed_wh     harvest refused by a full pack (not part of the issue's list: without it
+                     an oracle_fraction above 1 cannot be read; see docs/policies.md)
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import pandas as pd
 from .scenario import Scenario
 
 COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "distance_m", "min_soc",
-           "energy_positive"]
+           "energy_positive", "curtailed_wh"]
 
 
 def net_wh(summary: dict) -> float:
@@ -47,7 +49,8 @@ def compare(sc: Scenario, policies: list[str], source: str | None = None,
         s = run(scenario_from_dict(data, source=source), source=source).summary
         rows.append({"policy": kind, "harvested_wh": s["harvested_wh"], "motor_wh": s["motor_wh"],
                      "net_wh": net_wh(s), "oracle_fraction": np.nan, "distance_m": s["distance_m"],
-                     "min_soc": s["min_soc"], "energy_positive": bool(s["energy_positive"])})
+                     "min_soc": s["min_soc"], "energy_positive": bool(s["energy_positive"]),
+                     "curtailed_wh": s["curtailed_wh"]})
         if on_done is not None:
             on_done(kind, s)
     df = pd.DataFrame(rows, columns=COLUMNS)

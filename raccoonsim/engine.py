@@ -104,7 +104,8 @@ class Engine:
         sc = self.sc
         while True:
             world = self._world(env, bus) if sts.needs_world(sc.policy.kind) else None
-            policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m, world=world)
+            clock = self._clock(env) if sts.needs_clock(sc.policy.kind) else None
+            policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m, world=world, clock=clock)
             gen = policy.run()
             boot = bus.boots
             result: Any = None
@@ -149,6 +150,20 @@ class Engine:
             return float(ms.duration_s), float(conv.drawn_w(ms.mean_power_w, bus.boost)) * float(ms.duration_s)
 
         return World(lambda: float(env.now), day_field, lambda a: mppt_mod.tracked_power_at_w(a, bus.mp), move_cost)
+
+    def _clock(self, env: simpy.Environment):
+        """The clock and the computed sun, as a robot that knows its site would have them."""
+        from . import solar
+        from .policies import Clock
+
+        site, start = self.sc.site, self.sc.start_timestamp()
+
+        def sun_deg(t_s: float) -> tuple[float, float]:
+            sp = solar.solar_position(pd.DatetimeIndex([start + pd.Timedelta(seconds=float(t_s))]),
+                                      site.latitude_deg, site.longitude_deg, site.altitude_m)
+            return float(sp["azimuth"].iloc[0]), float(sp["apparent_elevation"].iloc[0])
+
+        return Clock(lambda: float(env.now), sun_deg)
 
     # ---- summary -----------------------------------------------------------------------
     def _summary(self, bus: PowerBus, wall_s: float, complete: bool) -> dict[str, Any]:

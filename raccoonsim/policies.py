@@ -283,5 +283,152 @@ class Oracle(_Base):
             yield from self._wait_until(horizon)
 
 
-POLICIES = {"periodic_sweep": PeriodicSweep, "oracle": Oracle}
+# ---- shade_map (a first version) ----------------------------------------------------------
+@dataclass(frozen=True)
+class Clock:
+    """What any robot with a clock and its site's coordinates knows: the time and the sun's direction.
+
+    now_s    the simulated clock [s since the run's start]
+    sun_deg  t_s -> (azimuth_deg, elevation_deg) of the sun, computed (not measured)
+    """
+
+    now_s: Callable[[], float]
+    sun_deg: Callable[[float], tuple[float, float]]
+
+
+class ShadeMap(_Base):
+    """Learns power versus (position, sun direction) from its own readings; moves where the map says.
+
+    A first version. The map is every reading the policy has taken: (sun azimuth, sun
+    elevation, position, power). Its prediction at position bin b (bins ``sweep_step_m``
+    wide) for a sun direction s is the Gaussian-kernel mean of the readings in bin b,
+    weighted by exp(-d^2 / 2 sigma^2) with d the angle between s and the reading's sun
+    direction (degrees of azimuth and elevation, taken as a plane; sigma =
+    ``map_sun_sigma_deg``); a bin is *known* for s if it holds a reading within 2 sigma.
+
+    At each wake (every ``check_period_s``), after the reading P0 (which joins the map):
+
+    - P0 <= ``power_threshold_w``: sleep;
+    - fewer than ``map_known_fraction`` of the bins known over the coming interval (the sun
+      at now, now + check_period_s / 2 and now + check_period_s): SWEEP the wire as
+      ``periodic_sweep`` does, every reading joining the map, and park at the best;
+    - otherwise predict the mean power over the coming interval per bin, and move to the
+      best bin's centre if the prediction here is below the best's by more than
+      ``drop_fraction`` (condition A's form: move *before* the shade arrives); then, if the
+      reading there misses the prediction for now by more than ``drop_fraction``, fall back
+      to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised step),
+      its readings joining the map.
+
+    It reads only its own readings, its clock and the computed sun (a :class:`Clock`), never
+    the field. What it does not do yet: weigh a move's motor energy against the predicted
+    gain, tell a cloud from a crown (a cloudy reading lowers the map), or forget old readings
+    as leaves grow or fall. The issue's target (>= 95 % of the oracle) is not claimed; see
+    docs/policies.md for what was measured.
+    """
+
+    needs_clock = True
+
+    def __init__(self, params: PolicyParams, length_m: float, start_m: float, clock: Clock):
+        super().__init__(params, length_m, start_m)
+        self.clock = clock
+        self.sweeper = PeriodicSweep(params, length_m, start_m)
+        self.searcher = _sts.PaperSTS(params, length_m, start_m)
+        self.searcher.step_m = params.reinit_step_m
+        n = max(1, math.ceil(self.length_m / params.sweep_step_m - 1e-9))
+        self.edges_m = np.linspace(0.0, self.length_m, n + 1)
+        self.centres_m = (self.edges_m[:-1] + self.edges_m[1:]) / 2.0
+        self.map_rows: list[tuple[float, float, int, float]] = []  # (az, el, bin, p)
+        self.sweeps = 0
+        self.fallbacks = 0
+
+    def _bin(self, x_m: float) -> int:
+        return int(min(len(self.centres_m) - 1, max(0, np.searchsorted(self.edges_m, x_m, side="right") - 1)))
+
+    def learn(self, x_m: float, p_w: float) -> None:
+        az, el = self.clock.sun_deg(self.clock.now_s())
+        self.map_rows.append((float(az), float(el), self._bin(x_m), float(p_w)))
+
+    def predict(self, suns: list[tuple[float, float]]) -> tuple[np.ndarray, float]:
+        """(mean predicted power per bin over the sun directions, fraction of bins known at all of them)."""
+        n = len(self.centres_m)
+        if not self.map_rows:
+            return np.zeros(n), 0.0
+        rows = np.asarray(self.map_rows)
+        sig = self.p.map_sun_sigma_deg
+        bins = rows[:, 2].astype(int)
+        pred = np.zeros(n)
+        known = np.ones(n, dtype=bool)
+        for az, el in suns:
+            d2 = (rows[:, 0] - az) ** 2 + (rows[:, 1] - el) ** 2
+            w = np.exp(-0.5 * d2 / sig ** 2)
+            sw = np.bincount(bins, weights=w, minlength=n)
+            swp = np.bincount(bins, weights=w * rows[:, 3], minlength=n)
+            near = np.bincount(bins, weights=(d2 <= (2.0 * sig) ** 2).astype(float), minlength=n) > 0
+            known &= near
+            pred += np.where(sw > 0, swp / np.maximum(sw, 1e-300), 0.0)
+        return pred / len(suns), float(known.mean())
+
+    def _delegate(self, gen):
+        """Run a sub-policy's generator as ours, learning from each of its readings."""
+        reply = None
+        while True:
+            try:
+                cmd = gen.send(reply)
+            except StopIteration:
+                return
+            reply = yield cmd
+            if isinstance(cmd, Move):
+                self.position_m = float(reply)
+            elif isinstance(cmd, _sts.Measure):
+                self.learn(self.position_m, float(reply))
+
+    def _sync(self, sub: _Base) -> None:
+        sub.position_m = self.position_m
+        sub.events = self.events
+
+    def run(self) -> PolicyGen:
+        while True:
+            p0 = yield from self._measure()
+            self.learn(self.position_m, p0)
+            if p0 <= self.p.power_threshold_w:
+                self.state = State.SLEEP
+                self._record("sleep", p0)
+                yield Wait(self.p.check_period_s)
+                continue
+            now, T = self.clock.now_s(), self.p.check_period_s
+            pred, known = self.predict([self.clock.sun_deg(now + f * T) for f in (0.0, 0.5, 1.0)])
+            if known < self.p.map_known_fraction:
+                self._sync(self.sweeper)
+                self.state = State.SWEEP
+                yield from self._delegate(self.sweeper.sweep(p0))
+                self.sweeps += 1
+                self.g_best_w, self.x_best_m = self.sweeper.g_best_w, self.sweeper.x_best_m
+                self.state = State.HOLD
+                yield Wait(T)
+                continue
+            best = int(np.argmax(pred))
+            here = self._bin(self.position_m)
+            p = p0
+            self.g_best_w, self.x_best_m = float(pred[best]), float(self.centres_m[best])
+            if best != here and pred[here] < pred[best] * (1.0 - self.p.drop_fraction):
+                self.state = State.MOVE
+                self._record("map_move", p0)
+                yield from self._move(self.centres_m[best])
+                yield Wait(self.p.wait_s)
+                p = yield from self._measure()
+                self.learn(self.position_m, p)
+            expected, _ = self.predict([self.clock.sun_deg(self.clock.now_s())])
+            if p < expected[self._bin(self.position_m)] * (1.0 - self.p.drop_fraction):
+                self.fallbacks += 1
+                self._record("map_missed", p)
+                self._sync(self.searcher)
+                self.state = State.SEARCH
+                yield from self._delegate(self.searcher.search(p))
+                self.searcher.step_m = self.p.reinit_step_m
+            self.state = State.HOLD
+            self._record("hold", p)
+            yield Wait(T)
+
+
+POLICIES = {"periodic_sweep": PeriodicSweep, "oracle": Oracle, "shade_map": ShadeMap}
 _sts.POLICIES.update(POLICIES)

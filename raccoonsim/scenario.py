@@ -542,12 +542,14 @@ class Robot(_Section):
 class Policy(_Section):
     """Where on the wire the robot goes, and when: the solar-tracking policy."""
 
-    kind: Literal["paper_sts", "stationary", "periodic_sweep", "oracle"] = _f(
+    kind: Literal["paper_sts", "stationary", "periodic_sweep", "oracle", "shade_map"] = _f(
         "paper_sts", "-", PAPER,
         "`paper_sts`: the paper's solar-tracking algorithm. `stationary`: never moves. "
         "`periodic_sweep`: traverses the whole wire every `sweep_period_s` and parks at the best reading. "
         "`oracle`: knows the true power field and plans the day's moves by dynamic programming "
-        "(an upper bound for scoring the others; see docs/policies.md).")
+        "(an upper bound for scoring the others; see docs/policies.md). `shade_map`: learns power versus "
+        "position and sun direction from its own readings and moves where the map predicts the most "
+        "(a first version; see docs/policies.md).")
     power_threshold_w: float = _f(0.05, "W", PAPER + ": P0 > 0.05 W means sun around",
                                   "Below this measured power the robot sleeps.", ge=0)
     drop_fraction: float = _f(0.2, "-", PAPER + ": condition A, 20 % below G_best",
@@ -577,6 +579,12 @@ class Policy(_Section):
     oracle_position_step_m: float = _f(1.0, "m", "assumption: narrower than a sun fleck",
                                        "`oracle`: spacing of the positions it plans over (the position grid).",
                                        gt=0)
+    map_sun_sigma_deg: float = _f(4.0, "deg", "assumption: the sun moves 4 deg in 16 min, a sun fleck's lifetime",
+                                  "`shade_map`: width of the kernel over sun directions that weighs past readings.",
+                                  gt=0, le=90)
+    map_known_fraction: float = _f(0.8, "-", "assumption",
+                                   "`shade_map`: sweep (explore) when fewer position bins than this hold a reading "
+                                   "within 2 map_sun_sigma_deg of the coming sun directions.", ge=0, le=1)
 
 
 class Scenario(_Section):

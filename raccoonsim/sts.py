@@ -225,15 +225,22 @@ def needs_world(kind: str) -> bool:
     return bool(getattr(POLICIES[kind], "needs_world", False))
 
 
-def make_policy(params: PolicyParams, length_m: float, start_m: float, world=None) -> _Base:
+def needs_clock(kind: str) -> bool:
+    """Whether the policy ``kind`` reads the clock and the computed sun (shade_map): it gets a Clock."""
+    return bool(getattr(POLICIES[kind], "needs_clock", False))
+
+
+def make_policy(params: PolicyParams, length_m: float, start_m: float, world=None, clock=None) -> _Base:
     """The policy named by ``params.kind`` (a registry, not an if-chain).
 
-    ``world`` (a :class:`raccoonsim.policies.World`) is given only to a policy that
-    ``needs_world``; every other policy sees only its own readings.
+    ``world`` (a :class:`raccoonsim.policies.World`, the true field) is given only to a policy
+    that ``needs_world`` (the oracle), ``clock`` (a :class:`raccoonsim.policies.Clock`) only to
+    one that ``needs_clock``; every other policy sees only its own readings.
     """
     cls = POLICIES[params.kind]
-    if needs_world(params.kind):
-        if world is None:
-            raise ValueError(f"policy {params.kind!r} needs a World handle")
-        return cls(params, length_m, start_m, world)
+    for needed, handle, what in ((needs_world(params.kind), world, "World"), (needs_clock(params.kind), clock, "Clock")):
+        if needed:
+            if handle is None:
+                raise ValueError(f"policy {params.kind!r} needs a {what} handle")
+            return cls(params, length_m, start_m, handle)
     return cls(params, length_m, start_m)

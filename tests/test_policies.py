@@ -213,7 +213,7 @@ def test_dp_equals_brute_force(seed, j_per_m):
 
 # ---- raccoonsim compare --------------------------------------------------------------------
 COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "distance_m", "min_soc",
-           "energy_positive"]
+           "energy_positive", "curtailed_wh"]
 
 
 @pytest.fixture(scope="module")
@@ -237,6 +237,7 @@ def test_compare_writes_columns_and_png(compared):
     assert "oracle" in proc.stdout and "net" in proc.stdout
     assert df.loc[df.policy == "stationary", "distance_m"].item() == 0.0
     assert df.loc[df.policy == "stationary", "motor_wh"].item() == 0.0
+    assert (df.curtailed_wh == 0.0).all()  # the premise of the oracle test below
     # two days of the 0.12 W logic load: 5.76 Wh, whatever the policy (no brownouts here)
     logic = df.harvested_wh - df.motor_wh - df.net_wh
     np.testing.assert_allclose(logic, 2 * 24 * 0.12, rtol=1e-9)
@@ -268,3 +269,58 @@ def test_compare_without_oracle_gives_nan_fraction(tmp_path):
     assert main(["compare", str(DEFAULT), "--days", "1", "--policies", "stationary", "--out", str(out)]) == 0
     df = pd.read_parquet(out / "comparison.parquet")
     assert df["oracle_fraction"].isna().all()
+
+
+# ---- shade_map -----------------------------------------------------------------------------
+DAY_S, SUNRISE_S, SUNSET_S = 86400.0, 6 * 3600.0, 18 * 3600.0
+
+
+def _fleck_world():
+    """A sun fleck that walks from 5 m to 25 m over the day (daylight 6:00-18:00), the same every
+    day; the sun's azimuth turns from 90 to 270 deg over the daylight at 40 deg elevation."""
+
+    def tod(t):
+        return t % DAY_S
+
+    def sun_deg(t):
+        return 90.0 + 180.0 * (tod(t) - SUNRISE_S) / (SUNSET_S - SUNRISE_S), 40.0
+
+    def peak_m(t):
+        return 5.0 + 20.0 * (tod(t) - SUNRISE_S) / (SUNSET_S - SUNRISE_S)
+
+    def profile(x, t):
+        if not SUNRISE_S <= tod(t) < SUNSET_S:
+            return 0.01
+        return 0.1 + 0.9 * math.exp(-0.5 * ((x - peak_m(t)) / 2.0) ** 2)
+
+    return sun_deg, peak_m, profile
+
+
+def test_shade_map_learns_then_goes_where_the_fleck_will_be():
+    from raccoonsim.policies import Clock
+
+    sun_deg, peak_m, profile = _fleck_world()
+    box = {}
+    pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=Clock(lambda: box["bot"].t, sun_deg))
+    bot = box["bot"] = TimedFake(pol, profile)
+    sweeps_by_day, errors = [], []
+    for day in range(3):
+        s0 = pol.sweeps
+        while bot.t < (day + 1) * DAY_S:
+            bot.until_wait(pol.p.check_period_s)
+            t = bot.t - pol.p.check_period_s  # the interval just held, from its start
+            if day == 2 and SUNRISE_S + 3600 <= t % DAY_S < SUNSET_S - 3600:
+                # the fleck's mean position over the interval held
+                errors.append(abs(bot.x - peak_m(t + pol.p.check_period_s / 2)))
+        sweeps_by_day.append(pol.sweeps - s0)
+    assert sweeps_by_day[0] >= 5  # day 1: no map, it explores
+    assert sweeps_by_day[2] <= 1  # day 3: the map covers the day
+    # held within a metre of the fleck's mean position, typically (its sigma is 2 m, the bins 1 m)
+    assert np.median(errors) <= 1.0 and max(errors) <= 3.0, errors
+
+
+def test_shade_map_needs_a_clock_and_never_a_world():
+    with pytest.raises(ValueError, match="Clock"):
+        sts.make_policy(Policy(kind="shade_map"), L, 2.0)
+    assert not sts.needs_world("shade_map") and sts.needs_clock("shade_map")
+    assert sts.needs_world("oracle") and not sts.needs_world("paper_sts")
