@@ -311,7 +311,9 @@ class ShadeMap(_Base):
     - P0 <= ``power_threshold_w``: sleep;
     - fewer than ``map_known_fraction`` of the bins known over the coming interval (the sun
       at now, now + check_period_s / 2 and now + check_period_s): SWEEP the wire as
-      ``periodic_sweep`` does, every reading joining the map, and park at the best;
+      ``periodic_sweep`` does, every reading joining the map, and park at the best; but at
+      most one sweep starts per ``sweep_period_s``: in between, act as the paper's STS does
+      (condition A, then a search; its readings join the map too);
     - otherwise predict the mean power over the coming interval per bin, and move to the
       best bin's centre if the prediction here is below the best's by more than
       ``drop_fraction`` (condition A's form: move *before* the shade arrives); then, if the
@@ -340,6 +342,7 @@ class ShadeMap(_Base):
         self.map_rows: list[tuple[float, float, int, float]] = []  # (az, el, bin, p)
         self.sweeps = 0
         self.fallbacks = 0
+        self.last_sweep_s = -math.inf
 
     def _bin(self, x_m: float) -> int:
         return int(min(len(self.centres_m) - 1, max(0, np.searchsorted(self.edges_m, x_m, side="right") - 1)))
@@ -397,7 +400,19 @@ class ShadeMap(_Base):
                 continue
             now, T = self.clock.now_s(), self.p.check_period_s
             pred, known = self.predict([self.clock.sun_deg(now + f * T) for f in (0.0, 0.5, 1.0)])
+            if known < self.p.map_known_fraction and now - self.last_sweep_s < self.p.sweep_period_s:
+                # not enough map and swept lately: the paper's STS meanwhile (its readings are learnt)
+                if self.searcher.condition_a(p0):
+                    self._sync(self.searcher)
+                    self.state = State.SEARCH
+                    yield from self._delegate(self.searcher.search(p0))
+                self.g_best_w, self.x_best_m = self.searcher.g_best_w, self.searcher.x_best_m
+                self.state = State.HOLD
+                self._record("hold", p0)
+                yield Wait(T)
+                continue
             if known < self.p.map_known_fraction:
+                self.last_sweep_s = now
                 self._sync(self.sweeper)
                 self.state = State.SWEEP
                 yield from self._delegate(self.sweeper.sweep(p0))

@@ -579,7 +579,8 @@ class Policy(_Section):
     oracle_position_step_m: float = _f(1.0, "m", "assumption: narrower than a sun fleck",
                                        "`oracle`: spacing of the positions it plans over (the position grid).",
                                        gt=0)
-    map_sun_sigma_deg: float = _f(4.0, "deg", "assumption: the sun moves 4 deg in 16 min, a sun fleck's lifetime",
+    map_sun_sigma_deg: float = _f(8.0, "deg", "tuned: the best of 2, 4, 6, 8, 12 deg on the default scenario's "
+                                  "first 7 days (docs/policies.md)",
                                   "`shade_map`: width of the kernel over sun directions that weighs past readings.",
                                   gt=0, le=90)
     map_known_fraction: float = _f(0.8, "-", "assumption",
