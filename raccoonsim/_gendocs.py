@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from typing import Any, Literal, get_args, get_origin
 
-from .scenario import Scenario, _field_model
+from .scenario import FAULT_KINDS, Scenario, _field_model
 
 def scenario_docs_markdown() -> str:
     """Markdown reference of every key, generated from the models (docs/scenario.md)."""
@@ -68,6 +68,8 @@ def scenario_docs_markdown() -> str:
         sub = _field_model(Scenario, name)
         if sub is not None:
             section(name, sub)
+    for kind, cls in FAULT_KINDS.items():  # the entries of the `faults` list, one per kind
+        section(f"faults[] kind: {kind}", cls)
     return "\n".join(line for line in lines) + "\n"
 
 

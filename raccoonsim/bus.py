@@ -14,6 +14,7 @@ battery loss + delta stored. Each term is accumulated on its own in :class:`Ledg
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -100,7 +101,9 @@ class PowerBus:
     DEFER_MARGIN_V = 0.05
 
     def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None],
-                 sensor_rng: np.random.Generator | None = None, wire: WireGeometry | None = None):
+                 sensor_rng: np.random.Generator | None = None, wire: WireGeometry | None = None,
+                 faults=None):
+        self.faults = faults if faults else None  # a raccoonsim.faults.FaultSchedule, or None
         self.field = pfield
         self.on_day = on_day
         self.step_s = sc.simulation.step_s
@@ -252,11 +255,37 @@ class PowerBus:
         if m is None:
             return
         x = self.position_at(t_s)
+        if t_s < m.t1_s:  # cut short: the move (also as recorded for a deferred flush) ends here
+            m.t1_s, m.x1_m = t_s, x
         self.distance_m += abs(x - m.x0_m)
         self.moving_s += min(t_s, m.t1_s) - m.t0_s
         self.position_m = x
         self.motion = None
         self.settle_t_s = t_s
+
+    def stop_motion(self, t_s: float) -> float:
+        """Stop the move in progress at ``t_s`` where the robot is (a stall, a gust, a reset)."""
+        if self.motion is not None:
+            self.advance(t_s)
+            self._stop_motion(t_s)
+        return self.position_m
+
+    def fade_capacity(self, factor: float, t_s: float) -> None:
+        """Set the pack's capacity to ``factor`` of its new capacity (a ``battery_fade`` fault),
+        keeping the SOC as a fraction: the charge the lost capacity held is a battery loss."""
+        q = self.bp.capacity_ah * factor
+        st = self.bstate
+        if q >= st.capacity_ah - 1e-15:
+            return
+        if self._fast:
+            self._fast_flush()
+            self._fast = False
+            self._fast_retry_s = -math.inf
+        self._drop_ahead()
+        faded = dataclasses.replace(st, capacity_ah=q)
+        self.ledger.battery_loss_j += bat.stored_energy_j(st, self.bp) - bat.stored_energy_j(faded, self.bp)
+        self.bstate = faded
+        self.events.append(event_row(t_s, "battery_fade", self))
 
     def finish_motion(self) -> float:
         m = self.motion
@@ -293,13 +322,18 @@ class PowerBus:
         return float(mppt_mod.unsettled_power_w(self.settle_from_w, self.tracked_w(t_s, available_w),
                                                 t_s - self.settle_t_s, self.mp.settling_s))
 
-    def measure(self, t_s: float) -> float:
+    def measure(self, t_s: float) -> float | None:
         """What the policy reads: the INA219's power reading of the (maybe unsettled) panel power.
 
         The reading is taken at the panel's MPP voltage for the light where the robot is; the
         charger's status pin tells the firmware when a full pack curtails the harvest, so it
         reads the tracker's power, not the curtailed one.
         """
+        if self.faults is not None:
+            mode = self.faults.sensor_fault(t_s)
+            if mode is not None:  # the I2C read fails, or a stuck register without its CNVR flag
+                self.events.append(event_row(t_s, "sensor_dropout" if mode == "none" else "sensor_stuck", self))
+                return None
         a = self.available_w(t_s)
         p = self.true_panel_w(t_s, a)
         return float(sensors.read_panel_power(self.sensor, p, float(self.mp.panel_voltage_at(a))))

@@ -29,6 +29,7 @@ from . import battery as bat
 from . import motor as mot
 from . import sts
 from .bus import PowerBus, event_row
+from .faults import FaultSchedule
 from .field import PowerField
 from .wire import WireGeometry
 from .output import RunWriter, provenance
@@ -54,6 +55,9 @@ class Engine:
         self.field = PowerField(sc, np.random.default_rng(self.seeds["canopy"]), self.seeds["weather"])
         self.wire = WireGeometry.from_wire(sc.wire)
         self.motor = mot.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
+        self.faults = FaultSchedule.from_scenario(sc)
+        self._controller_proc = None
+        self._motion_proc = None
 
     def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None) -> RunResult:
         sc = self.sc
@@ -70,14 +74,26 @@ class Engine:
             if progress is not None:
                 progress(day + 1, n_days)
 
-        bus = PowerBus(sc, self.field, on_day, np.random.default_rng(self.seeds["sensors"]), self.wire)
+        bus = PowerBus(sc, self.field, on_day, np.random.default_rng(self.seeds["sensors"]), self.wire,
+                       faults=self.faults)
         env = simpy.Environment()
-        env.process(self._controller(env, bus))
+        self._controller_proc = env.process(self._controller(env, bus))
         env.process(self._days(env, bus))
+        if self.faults:
+            env.process(self._fault_marks(env, bus))
+            for t in self.faults.resets:
+                env.process(self._reset(env, bus, t))
         complete = False
         try:
             env.run(until=bus.end_s)
             bus.advance(bus.end_s)
+            if self.faults.fades:
+                bus.fade_capacity(self.faults.capacity_factor(bus.end_s), bus.end_s)
+            if writer is not None and bus.events:  # events after the last row (the run's end)
+                for ev in bus.events:
+                    ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
+                writer.write_events(bus.events)
+                bus.events = []
             complete = True
         finally:
             bus.flush()
@@ -92,13 +108,65 @@ class Engine:
         while True:
             yield env.timeout(86400.0 - (env.now % 86400.0))
             bus.advance(env.now)
+            if self.faults.fades:
+                bus.fade_capacity(self.faults.capacity_factor(env.now), env.now)
 
     def _motion(self, env: simpy.Environment, bus: PowerBus, target_m: float):
-        dur = bus.start_motion(target_m, self.motor)
-        if dur > 0:
-            yield env.timeout(dur)
-            bus.finish_motion()
-        return bus.position_m
+        """A move to ``target_m``; stalls and gusts (faults) stop it where the robot is: a stall
+        ends it, a gust pauses it until the gust has passed."""
+        faults = self.faults
+        try:
+            while True:
+                if faults.stalled(env.now):
+                    bus.events.append(event_row(env.now, "motor_stall", bus))
+                    return bus.position_m
+                gust_end = faults.gust_end(env.now)
+                if gust_end is not None:
+                    bus.events.append(event_row(env.now, "gust_pause", bus))
+                    yield env.timeout(gust_end - env.now)
+                    continue
+                bus.advance(env.now)  # the bus's clock to now: the move starts here
+                dur = bus.start_motion(target_m, self.motor)
+                if dur <= 0:
+                    return bus.position_m
+                cut = min(faults.next_stall(env.now), faults.next_gust(env.now)) - env.now
+                if cut < dur:
+                    yield env.timeout(cut)
+                    bus.stop_motion(env.now)
+                    continue  # stalled: reported and ended above; a gust: paused above, then on
+                yield env.timeout(dur)
+                bus.finish_motion()
+                return bus.position_m
+        except simpy.Interrupt:  # a reset of the logic rail: the motor driver stops too
+            bus.stop_motion(env.now)
+            return bus.position_m
+
+    def _reset(self, env: simpy.Environment, bus: PowerBus, t_s: float):
+        """A ``brownout`` fault: the logic rail resets at ``t_s`` and the policy restarts."""
+        if t_s >= bus.end_s:
+            return
+        yield env.timeout(t_s - env.now)
+        bus.advance(env.now)
+        bus.events.append(event_row(env.now, "fault_reset", bus))
+        if bus.alive:  # a robot already browned out reboots when its pack recovers anyway
+            if self._motion_proc is not None and self._motion_proc.is_alive:
+                self._motion_proc.interrupt("reset")
+            if self._controller_proc is not None and self._controller_proc.is_alive:
+                self._controller_proc.interrupt("reset")
+
+    def _fault_marks(self, env: simpy.Environment, bus: PowerBus):
+        """An event row where each windowed fault starts and ends."""
+        marks = []
+        for f in self.sc.faults:
+            if hasattr(f, "duration_h"):
+                t0 = f.start_day * 86400.0
+                marks += [(t0, f"{f.kind}_start"), (t0 + f.duration_h * 3600.0, f"{f.kind}_end")]
+        for t, name in sorted(marks):
+            if t >= bus.end_s:
+                break
+            if t > env.now:
+                yield env.timeout(t - env.now)
+            bus.events.append(event_row(env.now, name, bus))
 
     def _controller(self, env: simpy.Environment, bus: PowerBus):
         sc = self.sc
@@ -108,32 +176,43 @@ class Engine:
             policy = sts.make_policy(sc.policy, sc.wire.length_m, bus.position_m, world=world, clock=clock)
             gen = policy.run()
             boot = bus.boots
-            result: Any = None
-            while bus.alive:
-                bus.advance(env.now)
-                if not bus.alive or bus.boots != boot:  # browned out (and maybe back): reboot
-                    break
-                bus.state_label = policy.state.value
-                cmd = gen.send(result)
-                for d in policy.events:  # decisions taken before this command, stamped now
-                    bus.events.append(event_row(env.now, d.decision, bus, d))
-                policy.events.clear()
-                bus.state_label = policy.state.value
-                if isinstance(cmd, sts.Measure):
-                    result = bus.measure(env.now)
-                elif isinstance(cmd, sts.Move):
-                    result = yield env.process(self._motion(env, bus, cmd.target_m))
-                elif isinstance(cmd, sts.Wait):
-                    if cmd.duration_s > 0:
-                        yield env.timeout(cmd.duration_s)
-                    result = None
-                else:  # pragma: no cover - a policy bug, not user input
-                    raise TypeError(f"unknown command {cmd!r}")
-            gen.close()
-            # dead: poll until the pack has recovered, then reboot with a fresh policy
-            while not bus.alive:
-                yield env.timeout(sc.policy.check_period_s)
-                bus.advance(env.now)
+            try:
+                yield from self._drive(env, bus, policy, gen, boot)
+            except simpy.Interrupt:  # a logic reset: a fresh policy from its initial conditions
+                gen.close()
+                bus.events.append(event_row(env.now, "policy_restart", bus))
+                continue
+
+    def _drive(self, env: simpy.Environment, bus: PowerBus, policy, gen, boot: int):
+        """Run the policy while the robot is alive; on a brownout wait until it restarts."""
+        sc = self.sc
+        result: Any = None
+        while bus.alive:
+            bus.advance(env.now)
+            if not bus.alive or bus.boots != boot:  # browned out (and maybe back): reboot
+                break
+            bus.state_label = policy.state.value
+            cmd = gen.send(result)
+            for d in policy.events:  # decisions taken before this command, stamped now
+                bus.events.append(event_row(env.now, d.decision, bus, d))
+            policy.events.clear()
+            bus.state_label = policy.state.value
+            if isinstance(cmd, sts.Measure):
+                result = bus.measure(env.now)
+            elif isinstance(cmd, sts.Move):
+                self._motion_proc = env.process(self._motion(env, bus, cmd.target_m))
+                result = yield self._motion_proc
+            elif isinstance(cmd, sts.Wait):
+                if cmd.duration_s > 0:
+                    yield env.timeout(cmd.duration_s)
+                result = None
+            else:  # pragma: no cover - a policy bug, not user input
+                raise TypeError(f"unknown command {cmd!r}")
+        gen.close()
+        # dead: poll until the pack has recovered, then reboot with a fresh policy
+        while not bus.alive:
+            yield env.timeout(sc.policy.check_period_s)
+            bus.advance(env.now)
 
     def _world(self, env: simpy.Environment, bus: PowerBus):
         """The oracle's read-only view: the clock, the day's true field, the harvest and the move costs."""

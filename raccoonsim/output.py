@@ -114,6 +114,13 @@ class RunWriter:
             self._ev.write_table(ev)
             self.events_written += ev.num_rows
 
+    def write_events(self, events: list[dict[str, Any]]) -> None:
+        """Events after the last day's rows (e.g. a fault applied at the run's end)."""
+        if events:
+            ev = pa.Table.from_pylist(events, schema=self.ev_schema)
+            self._ev.write_table(ev)
+            self.events_written += ev.num_rows
+
     def close(self, summary: dict[str, Any] | None) -> None:
         self._ts.close()
         self._ev.close()

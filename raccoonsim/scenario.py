@@ -10,7 +10,7 @@ Loading (YAML, ``--set`` overrides, one-line errors) is in :mod:`raccoonsim.load
 
 from __future__ import annotations
 
-from typing import Any, Literal, get_args, get_origin
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 import pandas as pd
@@ -583,9 +583,77 @@ class Policy(_Section):
                                   "first 7 days (docs/policies.md)",
                                   "`shade_map`: width of the kernel over sun directions that weighs past readings.",
                                   gt=0, le=90)
+    retry_wait_s: float = _f(30.0, "s", "assumption: the firmware retries a failed reading soon, not at once",
+                             "Wait before retrying a failed sensor reading.", gt=0, le=86400)
+    max_retries: int = _f(3, "-", "assumption",
+                          "Quick retries of a failed reading; after these it retries every check_period_s.",
+                          ge=0, le=1000)
     map_known_fraction: float = _f(0.8, "-", "assumption",
                                    "`shade_map`: sweep (explore) when fewer position bins than this hold a reading "
                                    "within 2 map_sun_sigma_deg of the coming sun directions.", ge=0, le=1)
+
+
+# ---- faults injected into the simulated robot (section `faults`, a list) --------------------
+class _Fault(_Section):
+    start_day: float = _f(0.0, "d", "-", "When the fault starts, in days after the run's start.", ge=0)
+
+
+class _WindowFault(_Fault):
+    duration_h: float = _f(1.0, "h", "-", "How long the fault lasts.", gt=0, le=24 * 3660)
+
+
+class SensorDropout(_WindowFault):
+    """The INA219 returns no reading (`none`) or a stuck register (`stuck`) for a window."""
+
+    kind: Literal["sensor_dropout"]
+    mode: Literal["none", "stuck"] = _f(
+        "none", "-", "-", "`none`: the I2C read fails. `stuck`: the register holds its last value; the firmware "
+        "sees no conversion-ready flag (INA219 datasheet, CNVR) and rejects it the same way.")
+
+
+class MotorStall(_WindowFault):
+    """The robot cannot move for a window; a move in progress stops where it is."""
+
+    kind: Literal["motor_stall"]
+
+
+class Overcast(_WindowFault):
+    """The clear-sky index is forced low (diffuse light only) for a window."""
+
+    kind: Literal["overcast"]
+    clear_sky_index: float = _f(0.15, "-", "assumption: thick stratus (Morf 2011: overcast 0.1-0.3)",
+                                "Global clear-sky index during the window (no beam).", ge=0, le=1)
+
+
+class WirePerturbation(_WindowFault):
+    """Gusts that swing the wire (the paper's swinging-rope test): motion pauses during each gust."""
+
+    kind: Literal["wire_perturbation"]
+    gust_period_s: float = _f(600.0, "s", "assumption", "Time between the starts of gusts.", gt=0)
+    gust_s: float = _f(120.0, "s", "assumption", "Length of each gust (the robot holds still).", gt=0)
+
+    @model_validator(mode="after")
+    def _gust_fits(self):
+        if self.gust_s >= self.gust_period_s:
+            raise ValueError("gust_s must be shorter than gust_period_s (motion would never resume)")
+        return self
+
+
+class BatteryFade(_Fault):
+    """The pack loses a fraction of its capacity, linearly in time from ``start_day`` to the run's end."""
+
+    kind: Literal["battery_fade"]
+    fraction: float = _f(0.1, "-", "-", "Fraction of the capacity lost by the end of the run.", gt=0, lt=1)
+
+
+class LogicReset(_Fault):
+    """The logic rail resets at ``start_day``: the policy restarts from its initial conditions."""
+
+    kind: Literal["brownout"]
+
+
+Fault = Annotated[Union[SensorDropout, MotorStall, Overcast, WirePerturbation, BatteryFade, LogicReset],
+                  Field(discriminator="kind")]
 
 
 class Scenario(_Section):
@@ -605,6 +673,9 @@ class Scenario(_Section):
     loads: Loads = Field(default_factory=Loads)
     robot: Robot = Field(default_factory=Robot)
     policy: Policy = Field(default_factory=Policy)
+    faults: list[Fault] = Field(default_factory=list, description="Faults injected into the simulated robot "
+                                "(see docs/faults.md): each an entry with its `kind` (sections below).",
+                                json_schema_extra={"unit": "-", "source": "-"})
 
     # ---- derived values used by the engine -------------------------------------------
     def start_timestamp(self) -> pd.Timestamp:
@@ -679,6 +750,10 @@ def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     if sc.policy.reinit_step_m > sc.wire.length_m or sc.policy.initial_step_m > sc.wire.length_m:
         key = "policy.initial_step_m" if sc.policy.initial_step_m > sc.wire.length_m else "policy.reinit_step_m"
         bad.append((key, "a search step longer than the wire cannot be taken"))
+    for i, f in enumerate(sc.faults):
+        if f.kind == "battery_fade" and sc.battery.fade_per_full_cycle > 0:
+            bad.append((f"faults.{i}.kind", "a battery_fade fault cannot be combined with "
+                                            "battery.fade_per_full_cycle > 0 (choose one fade model)"))
     return bad
 
 
@@ -691,3 +766,9 @@ def _field_model(model: type[BaseModel], name: str) -> type[BaseModel] | None:
         if isinstance(a, type) and issubclass(a, BaseModel):
             return a
     return None
+
+
+#: the fault entries by ``kind`` (for the docs and the engine)
+FAULT_KINDS: dict[str, type[BaseModel]] = {
+    get_args(c.model_fields["kind"].annotation)[0]: c
+    for c in (SensorDropout, MotorStall, Overcast, WirePerturbation, BatteryFade, LogicReset)}

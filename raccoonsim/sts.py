@@ -109,9 +109,18 @@ class _Base:
                                     self.x_best_m, self.step_m, self.inertia))
 
     def _measure(self):
-        p = yield Measure()
-        self.last_measured_w = float(p)
-        return float(p)
+        """A reading; a failed one (None: the sensor gave nothing usable) is never a power:
+        it is recorded, and retried after ``retry_wait_s`` (``max_retries`` times), then every
+        ``check_period_s`` until the sensor answers. The policy's state waits meanwhile."""
+        failures = 0
+        while True:
+            p = yield Measure()
+            if p is not None:
+                self.last_measured_w = float(p)
+                return float(p)
+            failures += 1
+            self._record("reading_failed")
+            yield Wait(self.p.retry_wait_s if failures <= self.p.max_retries else self.p.check_period_s)
 
     def _move(self, target_m: float):
         reached = yield Move(float(target_m))

@@ -280,6 +280,10 @@ class Sky:
             check_coverage(sc, self.records)
         self._seed = rng_seed if rng_seed is not None else np.random.SeedSequence(sc.seed)
         self._hour0 = sc.start_timestamp().tz_convert("UTC").floor("h")
+        self._start = sc.start_timestamp()
+        from .faults import FaultSchedule
+
+        self._faults = FaultSchedule.from_scenario(sc)
         self._states: np.ndarray | None = None
         if self.model == "clouds":
             n_hours = int(np.ceil(sc.simulation.duration_days * 24)) + 48
@@ -312,6 +316,13 @@ class Sky:
                 tair = np.where(np.isfinite(t_file), t_file, tair)
                 wind = np.where(np.isfinite(w_file), w_file, wind)
             ghi, dni, dhi = _compose(kt, kb, ghi_cs, dni_cs, zen)
+        if self._faults.overcast:  # injected overcast: the global index forced, all of it diffuse
+            forced = self._faults.overcast_index((centres - self._start).total_seconds().to_numpy())
+            hit = np.isfinite(forced)
+            if hit.any():
+                ghi = np.where(hit, forced * ghi_cs, ghi)
+                dni = np.where(hit, 0.0, dni)
+                dhi = np.where(hit, ghi, dhi)
         dni_extra = np.asarray(pvlib.irradiance.get_extra_radiation(centres), dtype=float)
         return SunSky(times=centres, azimuth_deg=sp["azimuth"].to_numpy(dtype=float),
                       elevation_deg=sp["apparent_elevation"].to_numpy(dtype=float), zenith_deg=zen,
