@@ -8,6 +8,7 @@ file (or the command-line flag) and the dotted key path, on one line.
 from __future__ import annotations
 
 import copy
+import reprlib
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,79 @@ from pydantic import BaseModel, ValidationError
 
 from .errors import ScenarioError
 from .scenario import Scenario, _cross_checks, _field_model
+
+#: Deeper nesting than this is an error (no scenario key is nested more than four deep); it keeps
+#: PyYAML's recursive composer, and everything after it, far from Python's recursion limit.
+MAX_YAML_DEPTH = 32
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing duplicate keys and nesting deeper than :data:`MAX_YAML_DEPTH`."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        if self._depth >= MAX_YAML_DEPTH:
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_YAML_DEPTH} levels", mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                except TypeError:  # an unhashable key: the base class reports it
+                    break
+                if duplicate:
+                    raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}",
+                                                            key_node.start_mark)
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
+    """``at line L, column C: what`` for any PyYAML error (syntax, bad character, nesting)."""
+    mark = getattr(exc, "problem_mark", None)
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+        return f"{where}: {getattr(exc, 'problem', None) or 'syntax error'}"
+    if isinstance(exc, yaml.reader.ReaderError):  # a character YAML does not allow, found by position
+        before = text[:exc.position]
+        line, column = before.count("\n") + 1, len(before) - (before.rfind("\n") + 1) + 1
+        char = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
+        return f" at line {line}, column {column}: character {char}: {exc.reason}"
+    return f": {exc}"
+
+
+def safe_yaml(text: str) -> Any:
+    """Parse YAML text like ``yaml.safe_load``, with :class:`_ScenarioLoader`'s checks."""
+    loader = _ScenarioLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 2, 60, 60
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = 6
+SHORT_REPR_CHARS = 80
+
+
+def short_repr(value: Any) -> str:
+    """``repr`` cut to a few dozen characters: an error line quotes the input, never all of it."""
+    text = _REPR.repr(value)  # bounded in depth and width, so never slow on a huge input
+    return text if len(text) <= SHORT_REPR_CHARS else text[:SHORT_REPR_CHARS - 3] + "..."
+
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``"battery.capacity_ah=4"`` -> ``("battery.capacity_ah", 4)``; value parsed as YAML."""
@@ -26,9 +100,9 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not key or any(not part for part in key.split(".")):
         raise ScenarioError("--set", text, "expected dotted.key=value")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = safe_yaml(raw) if raw.strip() else None
     except yaml.YAMLError as exc:
-        raise ScenarioError("--set", key, f"value is not valid YAML ({exc.__class__.__name__})") from None
+        raise ScenarioError("--set", key, f"value is not valid YAML{_yaml_problem(exc, raw)}") from None
     return key, value
 
 
@@ -57,12 +131,14 @@ def _validation_error(source: str, exc: ValidationError) -> ScenarioError:
     err = exc.errors(include_url=False)[0]
     key = ".".join(str(p) for p in err["loc"]) or None
     msg = err["msg"]
+    if err["type"] == "value_error":  # a validator's own sentence, without pydantic's prefix
+        msg = msg.removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
     elif err["type"] == "literal_error":
-        msg = f"{msg} (got {err.get('input')!r})"
+        msg = f"{msg} (got {short_repr(err.get('input'))})"
     elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
-        msg = f"{msg} (got {err['input']!r})"
+        msg = f"{msg} (got {short_repr(err['input'])})"
     return ScenarioError(source, key, msg)
 
 
@@ -92,12 +168,9 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_yaml(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ScenarioError(str(path), None, f"invalid YAML{where}: {problem}") from None
+        raise ScenarioError(str(path), None, f"invalid YAML{_yaml_problem(exc, text)}") from None
     if data is None:
         raise ScenarioError(str(path), None, "the file is empty")
     if not isinstance(data, dict):
@@ -127,15 +200,25 @@ def _resolve_path(data: dict[str, Any], key: str, base: Path) -> None:
 
 
 def check_input_files(sc: Scenario, source: str) -> None:
-    """Open the files a scenario names and check them against it (one-line errors, before any run)."""
-    if sc.weather.model == "file":
-        from .weather import check_coverage, load_records
+    """Open the files a scenario names and check them against it (one-line errors, before any run).
 
-        check_coverage(sc, load_records(sc))
-    if sc.canopy.source == "file":
-        from .canopy import check_wire_on_raster, load_height_model
+    An error blames the scenario ``source`` and the key, and names the input file in its message
+    (``s.yaml: wire.anchor_b_xy_m: (...) lies outside the raster's extent ... (chm.tif)``): with
+    several scenarios on one command line, the line says which one is wrong.
+    """
+    try:
+        if sc.weather.model == "file":
+            from .weather import check_coverage, load_records
 
-        check_wire_on_raster(load_height_model(sc.canopy.path), sc.wire, str(sc.canopy.path))
+            check_coverage(sc, load_records(sc))
+        if sc.canopy.source == "file":
+            from .canopy import check_wire_on_raster, load_height_model
+
+            check_wire_on_raster(load_height_model(sc.canopy.path), sc.wire, str(sc.canopy.path))
+    except ScenarioError as exc:
+        if exc.source == source:
+            raise
+        raise ScenarioError(source, exc.key, f"{exc.message} ({exc.source})") from None
 
 
 def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
@@ -161,6 +244,7 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
     except ScenarioError as exc:
         # blame the command line when the bad value came from it
         for k, flag in reversed(set_keys):  # the last override of a key is the one in force
-            if exc.key and (exc.key == k or exc.key.startswith(k + ".")):
+            # the key itself, a key inside it, or the section whose own check failed (wire: the anchors ...)
+            if exc.key and (exc.key == k or exc.key.startswith(k + ".") or k.startswith(exc.key + ".")):
                 raise ScenarioError(f"{path} (from {flag})", exc.key, exc.message) from None
         raise

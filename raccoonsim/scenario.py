@@ -31,13 +31,30 @@ def _f(default: Any, unit: str, source: str, description: str, **kw: Any) -> Any
 def _iana_zone(v: str) -> str:
     try:
         ZoneInfo(v)
-    except (ZoneInfoNotFoundError, ValueError):
+    except (ZoneInfoNotFoundError, ValueError, OSError):  # OSError: "America" is a folder of zones
         raise ValueError(f"unknown IANA time zone {v!r}") from None
     return v
 
 
+def _holds_bool(v: Any, depth: int = 0) -> bool:
+    if isinstance(v, (bool, np.bool_)):
+        return True
+    if isinstance(v, (list, tuple)) and depth < 4:
+        return any(_holds_bool(x, depth + 1) for x in v)
+    return False
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_booleans(cls, v: Any) -> Any:
+        """No key takes a boolean: pydantic would read `true` as 1 (`pga_gain: yes` as gain 1)."""
+        if _holds_bool(v):
+            raise ValueError("a boolean is not a valid value (YAML reads true/false, yes/no and on/off "
+                             "as booleans)")
+        return v
 
 
 class Site(_Section):
@@ -217,30 +234,35 @@ class Wire(_Section):
         a, b = data.get("anchor_a_xy_m"), data.get("anchor_b_xy_m")
         if a is None and b is None:
             return data
-        if a is None or b is None:
+        xy_a, xy_b = _finite_pair(a), _finite_pair(b)
+        if (a is not None and xy_a is None) or (b is not None and xy_b is None):
+            return data  # field validation reports the bad value, at its own key
+        if xy_a is None or xy_b is None:
             missing = "anchor_a_xy_m" if a is None else "anchor_b_xy_m"
             raise PydanticCustomError("anchors", "give both anchors or neither (missing {m})", {"m": missing})
+        (ax, ay), (bx, by) = xy_a, xy_b
         try:
-            (ax, ay), (bx, by) = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
-            if len(a) != 2 or len(b) != 2:
-                raise ValueError
             ha = float(data.get("height_a_m", cls.model_fields["height_a_m"].default))
             hb = float(data.get("height_b_m", cls.model_fields["height_b_m"].default))
-        except (TypeError, ValueError, IndexError):
+            sag = float(data.get("sag_m", 0.0) or 0.0)
+        except (TypeError, ValueError):
+            return data  # field validation reports the bad value
+        if not all(np.isfinite((ha, hb, sag))) or any(isinstance(data.get(k), bool) for k in
+                                                        ("height_a_m", "height_b_m", "sag_m")):
             return data  # field validation reports the bad value
         horiz = float(np.hypot(bx - ax, by - ay))
         if horiz < 0.1:
             raise PydanticCustomError("anchors", "the anchors are less than 0.1 m apart", {})
-        try:
-            sag = float(data.get("sag_m", 0.0) or 0.0)
-        except (TypeError, ValueError):
-            return data  # field validation reports the bad value
         from .wire import catenary_length_m
 
         try:
             length = float(catenary_length_m(horiz, hb - ha, sag)) if sag > 0 else float(np.hypot(horiz, hb - ha))
         except ValueError as exc:
             raise PydanticCustomError("anchors", "{m}", {"m": str(exc)}) from None
+        longest = _upper_bound(cls, "length_m")
+        if not np.isfinite(length) or length > longest:
+            raise PydanticCustomError("anchors", "the anchors make a wire {d} m long; wire.length_m is at most {m}",
+                                      {"d": f"{length:.4g}", "m": f"{longest:g}"})
         azimuth = float(np.degrees(np.arctan2(bx - ax, by - ay)) % 360.0)
         out = dict(data)
         for key, value, tol in (("length_m", length, 0.01), ("azimuth_deg", azimuth, 0.1)):
@@ -257,6 +279,25 @@ class Wire(_Section):
                                               "give one or the other", {"k": key, "g": given, "v": f"{value:.2f}"})
             out[key] = value
         return out
+
+
+def _finite_pair(v: Any) -> tuple[float, float] | None:
+    """``v`` as two finite coordinates, or None if it is not that."""
+    if not isinstance(v, (list, tuple)) or len(v) != 2 or _holds_bool(v):
+        return None
+    try:
+        x, y = float(v[0]), float(v[1])
+    except (TypeError, ValueError):
+        return None
+    return (x, y) if np.isfinite(x) and np.isfinite(y) else None
+
+
+def _upper_bound(model: type[BaseModel], name: str) -> float:
+    for m in model.model_fields[name].metadata:
+        for attr in ("le", "lt"):
+            if getattr(m, attr, None) is not None:
+                return float(getattr(m, attr))
+    return float("inf")
 
 
 class Canopy(_Section):

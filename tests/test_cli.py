@@ -91,6 +91,14 @@ BAD_FILES = {
     "shorter_than_a_step": ("simulation:\n  duration_days: 0.0001\n", "simulation.duration_days"),
     "inf": ("wire:\n  length_m: .inf\n", "wire.length_m"),
     "huge": ("simulation:\n  duration_days: 1.0e+300\n", "simulation.duration_days"),
+    # found by tests/test_fuzz.py: each was a traceback, or a silent wrong value
+    "deep_nesting": ("battery:\n  capacity_ah: " + "[" * 2000 + "]" * 2000 + "\n", "invalid YAML at line 2"),
+    "control_character": ("battery:\n  capacity_ah: 2\x07\n", "invalid YAML at line 2, column 17"),
+    "duplicate_key": ("battery:\n  capacity_ah: 2\n  capacity_ah: 3\n", "line 3, column 3: duplicate key"),
+    "zone_folder": ("site:\n  timezone: America\n", "site.timezone: unknown IANA time zone"),
+    "zone_too_long": (f"site:\n  timezone: {'x' * 300}\n", "site.timezone: unknown IANA time zone"),
+    "boolean_as_number": ("sensor:\n  pga_gain: yes\n", "sensor.pga_gain: a boolean is not a valid value"),
+    "boolean_in_a_list": ("converters:\n  boost_curve: [[true, 0.9], [2, 0.95]]\n", "converters.boost_curve"),
 }
 
 
@@ -124,6 +132,44 @@ def test_bad_set_is_one_line_exit_2(setting, needle, tmp_path, capsys):
     assert main(["run", DEFAULT, "--out", str(out), "--set", setting]) == 2
     _one_line_error(capsys.readouterr().err, needle)
     assert not out.exists()
+
+
+def _alias_bomb(levels: int) -> str:
+    """A YAML flow list of 9**levels references to one short list (a few hundred bytes of text)."""
+    if levels == 0:
+        return "&a0 [x, x, x, x, x, x, x, x, x]"
+    return f"&a{levels} [{_alias_bomb(levels - 1)}, " + ", ".join([f"*a{levels - 1}"] * 8) + "]"
+
+
+@pytest.mark.parametrize("value", [_alias_bomb(7), "[" + ", ".join(["1.5"] * 20_000) + "]"],
+                         ids=["alias_bomb", "long_list"])
+def test_a_huge_value_is_quoted_in_a_few_dozen_characters(value, tmp_path, capsys):
+    """The error line quotes the start of the input, never all of it (4.8 million strings, 20 000 numbers)."""
+    path = tmp_path / "huge.yaml"
+    path.write_text(f"battery:\n  capacity_ah: {value}\n")
+    assert main(["validate", str(path)]) == 2
+    line = capsys.readouterr().err.strip()
+    _one_line_error(line, str(path), "battery.capacity_ah: Input should be a valid number (got [")
+    assert len(line) < 300 and "..." in line
+    assert main(["validate", DEFAULT, "--set", f"battery.capacity_ah={value}"]) == 2
+    line = capsys.readouterr().err.strip()
+    _one_line_error(line, "(from --set): battery.capacity_ah: Input should be a valid number (got [")
+    assert len(line) < 300
+
+
+def test_a_set_value_nested_too_deep_is_one_line(capsys):
+    assert main(["validate", DEFAULT, "--set", "battery.capacity_ah=" + "[" * 5000 + "]" * 5000]) == 2
+    _one_line_error(capsys.readouterr().err, "--set: battery.capacity_ah: value is not valid YAML at line 1",
+                    "nested deeper than")
+
+
+def test_an_input_file_error_names_the_scenario_and_the_file(tmp_path, capsys):
+    """With several scenarios on one command line, the line says which one names the missing file."""
+    bad = tmp_path / "site.yaml"
+    bad.write_text("weather: {model: file, path: wx/missing.csv}\n")
+    assert main(["validate", DEFAULT, str(bad)]) == 2
+    _one_line_error(capsys.readouterr().err, f"{bad}: weather.path: no such weather file",
+                    str(tmp_path / "wx" / "missing.csv"))
 
 
 def test_run_replaces_an_earlier_run_but_never_foreign_files(tmp_path, capsys):

@@ -140,3 +140,48 @@ def test_clouds_transition_matrix_is_checked():
     with pytest.raises(ScenarioError) as e:
         load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", ["weather.clouds.transition_per_hour=[[1]]"])
     assert "3 x 3" in e.value.message
+
+
+# ---- found by tests/test_fuzz.py ----------------------------------------------------------------
+GREENSBORO = ROOT / "scenarios" / "greensboro-deciduous-year.yaml"
+
+
+@pytest.mark.parametrize("setting, key", [
+    ("sensor.pga_gain=yes", "sensor.pga_gain"),  # was gain 1
+    ("battery.capacity_ah=true", "battery.capacity_ah"),  # was 1 Ah
+    ("policy.max_iterations=on", "policy.max_iterations"),
+    ("converters.boost_curve=[[0.05, 0.7], [true, 0.9]]", "converters.boost_curve"),
+    ("name=no", "name"),
+])
+def test_a_boolean_is_never_read_as_a_number(setting, key):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", [setting])
+    assert e.value.key == key and "boolean" in e.value.message
+
+
+@pytest.mark.parametrize("setting, key", [
+    ("wire.anchor_a_xy_m=[.nan, 3995978.0]", "wire.anchor_a_xy_m.0"),  # was blamed on wire.length_m
+    ("wire.anchor_b_xy_m=[595036.0, .inf]", "wire.anchor_b_xy_m.1"),
+    ("wire.height_a_m=.nan", "wire.height_a_m"),  # was blamed on wire.length_m
+    ("wire.anchor_b_xy_m=[true, 3995996.0]", "wire.anchor_b_xy_m"),
+])
+def test_a_bad_anchor_or_height_is_blamed_on_itself_not_on_the_length(setting, key):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(GREENSBORO, [setting])
+    assert e.value.key == key and "(from --set)" in e.value.source
+
+
+def test_anchors_too_far_apart_name_the_wire_and_the_limit():
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(GREENSBORO, ["wire.anchor_a_xy_m=[-1.0e+308, 0]", "wire.anchor_b_xy_m=[1.0e+308, 0]"])
+    assert e.value.key == "wire" and "at most 1000" in e.value.message and "(from --set)" in e.value.source
+    with pytest.raises(ScenarioError) as e:  # 1.5 km apart: beyond the longest wire
+        load_scenario(GREENSBORO, ["wire.anchor_b_xy_m=[596512.0, 3995978.0]"])
+    assert e.value.key == "wire" and "1500 m long" in e.value.message
+
+
+def test_an_anchor_error_from_the_command_line_blames_the_command_line():
+    with pytest.raises(ScenarioError) as e:  # 5 cm from anchor A
+        load_scenario(GREENSBORO, ["wire.anchor_b_xy_m=[595012.05, 3995978.0]"])
+    assert e.value.key == "wire" and "less than 0.1 m apart" in e.value.message
+    assert e.value.source.endswith("(from --set)")
