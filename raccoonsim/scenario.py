@@ -136,7 +136,8 @@ class Clouds(_Section):
     broken_sun_fraction: float = _f(0.36, "-", "calibrated: mean clear-sky index of the broken hours",
                                     "Fraction of a broken hour the sun is visible.", ge=0, le=1)
     broken_cycle_s: float = _f(900.0, "s", "assumption: cumulus of ~1 km at 5 m/s wind aloft",
-                               "Mean duration of one visible-plus-obscured cycle in a broken hour.", gt=0, le=86400)
+                               "Mean duration of one visible-plus-obscured cycle in a broken hour (at least a "
+                               "minute: the switching is sampled on the grid).", ge=60, le=86400)
     noise_sd: float = _f(0.02, "-", "assumption: minute-scale fluctuation within a state",
                          "Standard deviation of white noise added to the clear-sky index.", ge=0, le=0.5)
 
@@ -413,7 +414,9 @@ class Mppt(_Section):
         "simulation of P&O on the panel's single-diode I-V curve (`panel.cec_module`), once per scenario. "
         "`ideal`: the fixed `tracking_efficiency` and `settling_s`.")
     po_step_v: float = _f(0.05, "V", "assumption: under 1 % of a 6 V panel's MPP voltage",
-                          "P&O: size of each perturbation of the panel's operating voltage.", gt=0, le=5)
+                          "P&O: size of each perturbation of the panel's operating voltage (at least "
+                          "1/2000 of the panel's open-circuit voltage: the P&O simulation climbs the whole curve).",
+                          gt=0, le=5)
     po_period_s: float = _f(0.002, "s", "assumption: 500 Hz, within small MPPT chargers' 0.1-10 ms",
                             "P&O: time between perturbations (the converter settles within it).", gt=0, le=1)
     tracking_efficiency: float = _f(0.98, "-", "assumption: P&O steady-state tracking 97-99 % (Femia et al. 2005)",
@@ -536,7 +539,8 @@ class Battery(_Section):
                                     "Capacity lost per equivalent full cycle (charge throughput / (2 x capacity)).",
                                     ge=0, le=0.01)
     restart_soc: float = _f(0.05, "-", "assumption: firmware undervoltage lockout hysteresis",
-                            "After a brownout the robot restarts only once SOC is back above this.", ge=0, le=1)
+                            "After a brownout the robot restarts only once SOC is back above this (above 0: a "
+                            "brownout is at SOC 0).", gt=0, le=1)
 
 
 class Loads(_Section):
@@ -575,8 +579,9 @@ class Robot(_Section):
                        "Speed PID: proportional gain, duty per m/min of speed error.", ge=0, le=100)
     pid_ki: float = _f(4.0, "1/(m/min s)", "assumption: tuned with pid_kp", "Speed PID: integral gain.", ge=0, le=1000)
     pid_kd: float = _f(0.0, "s/(m/min)", "assumption", "Speed PID: derivative gain.", ge=0, le=100)
-    pid_period_s: float = _f(0.01, "s", "assumption: a 100 Hz control loop", "Speed PID: sample period.",
-                             gt=0, le=1)
+    pid_period_s: float = _f(0.01, "s", "assumption: a 100 Hz control loop",
+                             "Speed PID: sample period (a start-up is simulated at a tenth of it, so at most 1 kHz).",
+                             ge=0.001, le=1)
     start_m: float = _f(1.0, "m", "assumption: installed near anchor A", "Position on the wire at the start of the run (from anchor A).", ge=0)
 
 
@@ -603,7 +608,7 @@ class Policy(_Section):
                              "Upper bound on moves in one search.", ge=1, le=10000)
     wait_s: float = _f(0.05, "s", PAPER + ": T_p >= 50 ms for the MPPT", "Wait after a move before measuring.", ge=0)
     check_period_s: float = _f(1500.0, "s", PAPER + ": trials 25 minutes apart",
-                               "Period of the wake-ups that check P0 and condition A.", gt=0, le=86400)
+                               "Period of the wake-ups that check P0 and condition A.", ge=1, le=86400)
 
 
 class Scenario(_Section):
@@ -656,6 +661,70 @@ def _speed_problem(sc: "Scenario") -> str | None:
 
 
 
+#: The robot keys that shape the speed loop's response.
+LOOP_KEYS = ("pid_kp", "pid_ki", "pid_kd", "pid_period_s", "motor_inertia_kg_m2")
+
+
+class _ConstantSlope:
+    """A wire of one slope everywhere (what :func:`raccoonsim.motor.move_profile` reads of a wire)."""
+
+    def __init__(self, slope_rad: float):
+        self.slope_rad = slope_rad
+
+    def slope_at(self, s: Any) -> Any:
+        return self.slope_rad if np.ndim(s) == 0 else np.full(np.shape(s), self.slope_rad)
+
+
+def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
+    """The speed PID must start the robot from rest and settle at the cruise speed.
+
+    The run simulates each start-up (:func:`raccoonsim.motor.move_profile`) when the robot
+    first moves from a slope; here the same start-ups, on the level and on the wire's steepest
+    climb and descent, both ways, so that gains that cannot do it fail before the run.
+    """
+    from . import motor
+    from .wire import WireGeometry
+
+    try:
+        geom = WireGeometry.from_wire(sc.wire)
+    except ValueError:
+        return None  # the wire's own check reports it
+    slopes = geom.slope_at(np.linspace(0.0, geom.length_m, 61))
+    lo, hi = float(np.min(slopes)), float(np.max(slopes))
+    candidates = {lo, hi} | ({0.0} if lo <= 0.0 <= hi else set())
+    p = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
+    for theta in sorted(candidates):
+        for d in (1.0, -1.0):
+            try:
+                motor.move_profile(1.0, 1.0 + 0.01 * d, _ConstantSlope(theta), p)
+            except ValueError as exc:
+                if "did not finish" in str(exc) or "stall" in str(exc) or "cannot move" in str(exc):
+                    key = "speed_m_s"
+                elif sc.robot.pid_ki == 0:
+                    key = "pid_ki"
+                else:  # the defaults settle: blame the first of the loop's keys moved away from its default
+                    moved = [k for k in LOOP_KEYS if getattr(sc.robot, k) != Robot.model_fields[k].default]
+                    key = (moved or ["pid_kp"])[0]
+                return f"robot.{key}", (f"{exc} (the loop is set by robot.{', '.join(LOOP_KEYS)})")
+    return None
+
+
+#: The P&O simulation climbs the panel's whole I-V curve in steps of ``mppt.po_step_v``.
+MAX_PO_STEPS = 2000
+
+
+def _po_step_problem(sc: Scenario) -> str | None:
+    if sc.mppt.model != "perturb_observe":
+        return None
+    from .mppt import iv_curve
+
+    voc = iv_curve(sc.panel.cec_module, 1000.0, 25.0, sc.panel.peak_power_w).v_oc_v
+    if voc / sc.mppt.po_step_v > MAX_PO_STEPS:
+        return (f"{sc.mppt.po_step_v:g} V is finer than 1/{MAX_PO_STEPS} of the panel's open-circuit voltage "
+                f"({voc:.3g} V, panel.cec_module): give at least {voc / MAX_PO_STEPS:.3g} V")
+    return None
+
+
 def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     bad: list[tuple[str, str]] = []
     if sc.simulation.duration_days * 86400.0 < sc.simulation.step_s:
@@ -668,6 +737,12 @@ def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
         bad.append(("robot.start_m", f"must lie on the wire (0 to wire.length_m = {sc.wire.length_m:g})"))
     if sc.battery.v_min >= sc.battery.v_max:
         bad.append(("battery.v_min", "must be below battery.v_max"))
+    if sc.converters.boost_output_v <= sc.battery.v_max:
+        bad.append(("converters.boost_output_v",
+                    f"a boost's output must be above its input: above battery.v_max = {sc.battery.v_max:g} V"))
+    if sc.converters.buck_boost_min_input_v >= sc.battery.v_max:
+        bad.append(("converters.buck_boost_min_input_v",
+                    f"must be below battery.v_max = {sc.battery.v_max:g} V, or the logic could never be powered"))
     if sc.canopy.tree_height_min_m > sc.canopy.tree_height_max_m:
         bad.append(("canopy.tree_height_min_m", "must not exceed canopy.tree_height_max_m"))
     if sc.canopy.crown_radius_min_m > sc.canopy.crown_radius_max_m:
@@ -680,6 +755,13 @@ def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     speed_problem = _speed_problem(sc)
     if speed_problem:
         bad.append(("robot.speed_m_s", speed_problem))
+    elif not bad:  # a start-up simulation, worth it only for an otherwise sound scenario
+        loop_problem = _speed_loop_problem(sc)
+        if loop_problem:
+            bad.append(loop_problem)
+    po_problem = _po_step_problem(sc)
+    if po_problem:
+        bad.append(("mppt.po_step_v", po_problem))
     if sc.weather.model == "file" and not sc.weather.path:
         bad.append(("weather.path", "weather.model is file: give the weather file's path"))
     if sc.canopy.source == "file":

@@ -336,3 +336,59 @@ def test_plot_control_draws_a_move_of_a_run(tmp_path, capsys):
     _one_line_error(capsys.readouterr().err, "--move", "moves")
     assert main(["plot", "control", str(tmp_path)]) == 2
     _one_line_error(capsys.readouterr().err, "not a run directory")
+
+
+# ---- impossible physics: one line, exit 2, before the run starts --------------------------------
+GREENSBORO = "scenarios/greensboro-deciduous-year.yaml"  # a 70 m x 60 m canopy raster, x 594990..595060
+
+IMPOSSIBLE = {
+    # an 80 m wire across a raster 70 m wide: anchor B lands 15 m beyond its east edge
+    "wire_longer_than_the_raster": (GREENSBORO, ["wire.anchor_a_xy_m=[594995.0, 3995978.0]",
+                                                 "wire.anchor_b_xy_m=[595075.0, 3995978.0]"],
+                                    "wire.anchor_b_xy_m: (595075.00, 3995978.00) lies outside the raster"),
+    "length_against_the_anchors": (GREENSBORO, ["wire.length_m=100"], "wire: length_m = 100 disagrees"),
+    "anchors_at_one_point": (GREENSBORO, ["wire.anchor_b_xy_m=[595012.0, 3995978.0]"],
+                             "wire: the anchors are less than 0.1 m apart"),
+    "v_min_equal_to_v_max": (DEFAULT, ["battery.v_min=8.2"], "battery.v_min: must be below battery.v_max"),
+    "v_min_above_v_max": (DEFAULT, ["battery.v_max=7", "battery.v_min=7.5"], "battery.v_min"),
+    "restart_at_the_brownout_soc": (DEFAULT, ["battery.restart_soc=0"], "battery.restart_soc"),
+    "boost_below_its_input": (DEFAULT, ["converters.boost_output_v=8"], "converters.boost_output_v"),
+    "logic_floor_above_the_full_pack": (DEFAULT, ["converters.buck_boost_min_input_v=8.5"],
+                                        "converters.buck_boost_min_input_v"),
+    "step_not_dividing_a_day": (DEFAULT, ["simulation.step_s=7"], "simulation.step_s: must divide a day"),
+    "start_beyond_the_wire": (DEFAULT, ["robot.start_m=30.5"], "robot.start_m: must lie on the wire"),
+    # found by the fuzzer: each of these was a traceback, or a run that never ended
+    "speed_loop_without_integral_action": (DEFAULT, ["robot.pid_ki=0"], "robot.pid_ki: the speed loop does not settle"),
+    "speed_loop_with_a_huge_inertia": (DEFAULT, ["robot.motor_inertia_kg_m2=0.5"], "robot.motor_inertia_kg_m2"),
+    "speed_too_slow_to_start": (DEFAULT, ["robot.speed_m_s=1.0e-6"], "robot.speed_m_s: the move"),
+    "po_step_finer_than_the_curve": (DEFAULT, ["mppt.po_step_v=0.001"], "mppt.po_step_v: 0.001 V is finer"),
+    "check_period_of_a_microsecond": (DEFAULT, ["policy.check_period_s=1.0e-6"], "policy.check_period_s"),
+    "pid_period_of_a_microsecond": (DEFAULT, ["robot.pid_period_s=1.0e-6"], "robot.pid_period_s"),
+    "cloud_cycle_of_a_microsecond": (DEFAULT, ["weather.model=clouds", "weather.clouds.broken_cycle_s=1.0e-6"],
+                                     "weather.clouds.broken_cycle_s"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(IMPOSSIBLE))
+def test_impossible_physics_is_one_line_before_the_run_starts(case, tmp_path, capsys, monkeypatch):
+    from raccoonsim import engine
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(engine.Engine, "__init__", no_run)
+    scenario, sets, needle = IMPOSSIBLE[case]
+    out = tmp_path / "out"
+    argv = ["run", scenario, "--out", str(out)]
+    for s in sets:
+        argv += ["--set", s]
+    assert main(argv) == 2
+    _one_line_error(capsys.readouterr().err, f"{scenario} (from --set): ", needle)
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+
+
+def test_impossible_physics_in_the_file_blames_the_file(tmp_path, capsys):
+    path = tmp_path / "pack.yaml"
+    path.write_text("battery:\n  v_max: 8.2\n  v_min: 9\n")
+    assert main(["validate", str(path)]) == 2
+    _one_line_error(capsys.readouterr().err, f"{path}: battery.v_min: must be below battery.v_max")
