@@ -18,8 +18,12 @@ def run(scenario, out_dir=None, progress=None, source=None):
     from pathlib import Path
 
     from .engine import Engine
+    from .output import check_summary
 
-    return Engine(scenario, source=source).run(Path(out_dir) if out_dir is not None else None, progress=progress)
+    result = Engine(scenario, source=source).run(Path(out_dir) if out_dir is not None else None, progress=progress)
+    if result.summary.get("complete"):
+        check_summary(result.summary)  # written or not, a NaN or infinity is never returned as a result
+    return result
 
 
 __all__ = ["__version__", "ScenarioError", "Scenario", "load_scenario", "run"]

@@ -5,12 +5,15 @@ Thin by design: each command parses, calls the public API, prints, and returns a
 line on stderr and exit code 2, with no traceback and no output directory.
 
 Exit codes: 0 ok; 1 ``check`` found a scenario that is not energy-positive; 2 bad input;
-130 interrupted (the days simulated so far are kept in ``DIR.partial/``).
+3 internal error (a bug, not the input: one line names it, ``RACCOONSIM_DEBUG=1`` shows the
+traceback; a failed ``run`` leaves neither ``DIR/`` nor ``DIR.partial/``); 130 interrupted
+(the days simulated so far are kept in ``DIR.partial/``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import signal
 import sys
@@ -97,6 +100,14 @@ def _terminate_as_interrupt():
             signal.signal(signal.SIGTERM, previous)
 
 
+class _RunFailed(Exception):
+    """A run that raised: the scenario it ran, and the error (for main's one line)."""
+
+    def __init__(self, scenario: str, error: BaseException):
+        self.scenario, self.error = scenario, error
+        super().__init__(f"{scenario}: {error}")
+
+
 RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png"}
 
 
@@ -139,6 +150,11 @@ def run(
     except KeyboardInterrupt:
         _console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/")
         return 130
+    except Exception as exc:  # a failed run leaves no output; only an interrupted one keeps its days
+        shutil.rmtree(partial, ignore_errors=True)
+        if isinstance(exc, ScenarioError):
+            raise
+        raise _RunFailed(str(scenario), exc) from exc
     summary = result.summary
     if out_dir.exists():
         shutil.rmtree(out_dir)
@@ -303,9 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.exit_code)
     except (typer.Abort, KeyboardInterrupt):
         return 130
-    except Exception as exc:  # usage errors (bad option, missing argument): click's or typer's own
+    except Exception as exc:  # noqa: BLE001 - usage errors (click's or typer's own), else a bug: one line
         if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
-            raise
+            return _internal_error(exc)
         msg = " ".join(str(exc.format_message()).split())
         if msg:  # an empty message: the help was printed for a bare command
             ctx = getattr(exc, "ctx", None)
@@ -313,6 +329,20 @@ def main(argv: list[str] | None = None) -> int:
             _console(stderr=True).print(f"error: {msg}{hint}", markup=False)
         return int(exc.exit_code)
     return int(rv or 0)
+
+
+def _internal_error(exc: Exception) -> int:
+    """A bug, not bad input: one line saying so (exit 3), or the traceback with RACCOONSIM_DEBUG=1."""
+    if os.environ.get("RACCOONSIM_DEBUG"):
+        raise exc.error if isinstance(exc, _RunFailed) else exc
+    where = ""
+    if isinstance(exc, _RunFailed):
+        where, exc = f"{exc.scenario}: the run failed, no output written: ", exc.error  # type: ignore[assignment]
+    text = " ".join(str(exc).split()) or "(no message)"
+    _console(stderr=True).print(f"error: {where}internal error: {type(exc).__name__}: {text} "
+                                f"(a bug in raccoonsim, not in the input; RACCOONSIM_DEBUG=1 shows the traceback)",
+                                markup=False)
+    return 3
 
 
 def entry() -> None:  # console script

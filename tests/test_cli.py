@@ -392,3 +392,61 @@ def test_impossible_physics_in_the_file_blames_the_file(tmp_path, capsys):
     path.write_text("battery:\n  v_max: 8.2\n  v_min: 9\n")
     assert main(["validate", str(path)]) == 2
     _one_line_error(capsys.readouterr().err, f"{path}: battery.v_min: must be below battery.v_max")
+
+
+# ---- a failed run: one line, exit 3, no DIR/ and no DIR.partial/ --------------------------------
+def _fail_on_day(monkeypatch, day: int, make_bad):
+    """Patch the writer so that its ``day``-th write_day (counted from 1) gets ``make_bad(columns)``."""
+    from raccoonsim.output import RunWriter
+
+    real = RunWriter.write_day
+    calls = {"n": 0}
+
+    def write_day(self, columns, events):
+        calls["n"] += 1
+        if calls["n"] == day:
+            make_bad(columns)
+        return real(self, columns, events)
+
+    monkeypatch.setattr(RunWriter, "write_day", write_day)
+    return calls
+
+
+def test_a_nan_reaching_the_writer_fails_the_run_and_leaves_no_output(tmp_path, capsys, monkeypatch):
+    def nan_at_noon(columns):
+        columns["pv_power_w"] = columns["pv_power_w"].copy()
+        columns["pv_power_w"][720] = float("nan")
+
+    calls = _fail_on_day(monkeypatch, 2, nan_at_noon)
+    out = tmp_path / "out"
+    assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"]) == 3
+    # t_s = 1 day + 720 min = 129600 s
+    _one_line_error(capsys.readouterr().err, DEFAULT, "internal error: OutputError: timeseries column pv_power_w is nan",
+                    "t_s = 129600")
+    assert calls["n"] == 2  # day 1 was written, the run stopped at day 2
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+
+
+def test_a_run_that_raises_mid_run_leaves_a_clear_message_and_no_output(tmp_path, capsys, monkeypatch):
+    def boom(columns):
+        raise RuntimeError("simulated failure on day 2")
+
+    _fail_on_day(monkeypatch, 2, boom)
+    out = tmp_path / "out"
+    assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q"]) == 3
+    err = capsys.readouterr().err
+    _one_line_error(err, f"{DEFAULT}: the run failed, no output written: internal error: RuntimeError: "
+                         "simulated failure on day 2", "RACCOONSIM_DEBUG=1")
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+    # an earlier run's DIR/ is not replaced by a failed one
+    assert main(["run", DEFAULT, "--days", "1", "--out", str(out), "-q", "--no-plot"]) == 0
+    before = (out / "summary.json").read_text()
+    _fail_on_day(monkeypatch, 1, boom)
+    assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"]) == 3
+    assert (out / "summary.json").read_text() == before
+    assert not (tmp_path / "out.partial").exists()
+    # and for the developer, the traceback on request
+    monkeypatch.setenv("RACCOONSIM_DEBUG", "1")
+    _fail_on_day(monkeypatch, 1, boom)
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"])

@@ -122,3 +122,109 @@ def test_provenance_names_the_input_files_with_their_hashes(tmp_path):
     for entry in files.values():
         assert entry["sha256"] == hashlib.sha256(Path(entry["path"]).read_bytes()).hexdigest()
     assert files["canopy.path"]["path"].endswith("piedmont-chm.tif")
+
+
+# ---- numeric guards: no NaN or infinity is ever written ----------------------------------------
+def _no_constant(name: str):
+    raise AssertionError(f"{name} in summary.json")
+
+
+def _day(n: int = 4) -> dict:
+    import numpy as np
+
+    from raccoonsim.output import TIMESERIES_COLUMNS
+
+    cols = {name: np.linspace(0.1, 0.4, n) for name, _ in TIMESERIES_COLUMNS}
+    cols["time"] = pd.date_range("2025-06-01", periods=n, freq="60s", tz="America/Los_Angeles")
+    cols["t_s"] = np.arange(n) * 60.0
+    cols["state"] = np.array(["hold"] * n, dtype=object)
+    cols["alive"] = np.ones(n, dtype=bool)
+    return cols
+
+
+def _event(**kw) -> dict:
+    row = {"time": pd.Timestamp("2025-06-01 00:01", tz="America/Los_Angeles"), "t_s": 60.0, "decision": "hold",
+           "state": "hold", "position_m": 1.0, "measured_w": 0.2, "g_best_w": 0.3, "x_best_m": 1.0, "step_m": 7.8,
+           "inertia": 1.0}
+    row.update(kw)
+    return row
+
+
+@pytest.mark.parametrize("column, value", [("pv_power_w", float("nan")), ("soc", float("inf")),
+                                           ("battery_voltage_v", float("-inf")), ("t_s", float("nan"))])
+def test_the_writer_refuses_nan_or_infinity_in_a_time_series_column(column, value, tmp_path):
+    from raccoonsim.output import OutputError, RunWriter
+
+    w = RunWriter(tmp_path, "America/Los_Angeles", {})
+    good = _day()
+    w.write_day(good, [])
+    bad = _day()
+    bad[column][2] = value
+    with pytest.raises(OutputError, match=f"timeseries column {column} is {value}"):
+        w.write_day(bad, [_event()])
+    w.close(None)
+    assert pq.ParquetFile(tmp_path / "timeseries.parquet").metadata.num_rows == 4  # the good day only
+    assert pq.ParquetFile(tmp_path / "events.parquet").metadata.num_rows == 0
+
+
+def test_an_event_without_a_value_is_written_as_null_never_as_nan(tmp_path):
+    import pyarrow.compute as pc
+
+    from raccoonsim.output import OutputError, RunWriter
+
+    w = RunWriter(tmp_path, "America/Los_Angeles", {})
+    nan = float("nan")
+    w.write_day(_day(), [_event(decision="returned", measured_w=nan),
+                         _event(decision="brownout", measured_w=nan, g_best_w=nan, x_best_m=nan, step_m=nan,
+                                inertia=nan)])
+    for bad in (_event(measured_w=float("inf")), _event(position_m=nan), _event(t_s=float("-inf"))):
+        with pytest.raises(OutputError, match="events column"):
+            w.write_day(_day(), [bad])
+    w.close(None)
+    ev = pq.read_table(tmp_path / "events.parquet")
+    assert ev.num_rows == 2
+    assert ev.column("measured_w").null_count == 2
+    for name in ("g_best_w", "x_best_m", "step_m", "inertia"):
+        assert ev.column(name).null_count == 1
+    for name in ("t_s", "position_m", "measured_w", "g_best_w", "x_best_m", "step_m", "inertia"):
+        assert not pc.any(pc.is_nan(ev.column(name))).as_py(), name
+
+
+def test_a_completed_runs_summary_must_be_finite_an_interrupted_ones_may_be_null(tmp_path):
+    from raccoonsim.output import OutputError, RunWriter
+
+    w = RunWriter(tmp_path / "a", "America/Los_Angeles", {})
+    with pytest.raises(OutputError, match="summary min_voltage_v is inf"):
+        w.close({"complete": True, "harvested_wh": 1.5, "min_voltage_v": float("inf")})
+    assert not (tmp_path / "a" / "summary.json").exists()
+    w = RunWriter(tmp_path / "b", "America/Los_Angeles", {})
+    w.close({"complete": False, "harvested_wh": 1.5, "min_voltage_v": float("inf")})
+    text = (tmp_path / "b" / "summary.json").read_text()
+    assert json.loads(text, parse_constant=_no_constant)["min_voltage_v"] is None
+
+
+def test_a_run_writes_no_nan_or_infinity(sts_run, stationary_run):
+    """The shipped default run, tracking and stationary (whose pack browns out): every float is finite,
+    and the only missing values are the nulls of the event columns that may have none."""
+    import numpy as np
+
+    from raccoonsim.output import EVENT_OPTIONAL
+
+    for _, res in (sts_run, stationary_run):
+        ts = pq.read_table(res.out_dir / "timeseries.parquet")
+        for name in ts.column_names:
+            if ts.schema.field(name).type == "double":
+                assert np.isfinite(ts.column(name).to_numpy()).all(), name
+        ev = pq.read_table(res.out_dir / "events.parquet")
+        for name in ev.column_names:
+            if ev.schema.field(name).type != "double":
+                continue
+            values = ev.column(name).to_numpy(zero_copy_only=False)
+            present = values[~np.asarray(ev.column(name).is_null())]
+            assert np.isfinite(present).all(), name
+            if name not in EVENT_OPTIONAL:
+                assert ev.column(name).null_count == 0, name
+        assert json.loads((res.out_dir / "summary.json").read_text(), parse_constant=_no_constant)
+    ev = pq.read_table(stationary_run[1].out_dir / "events.parquet").to_pandas()
+    assert (ev["decision"] == "brownout").any()  # the bus's own events, with no search state
+    assert ev.loc[ev["decision"] == "brownout", "g_best_w"].isna().all()
