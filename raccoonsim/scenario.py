@@ -272,7 +272,9 @@ class Wire(_Section):
                 try:
                     diff = abs(float(given) - value)
                 except (TypeError, ValueError):
-                    continue
+                    continue  # field validation reports the bad value
+                if isinstance(given, bool) or not np.isfinite(diff):
+                    continue  # a boolean or NaN must not be replaced by the anchors' value: it is reported
                 if key == "azimuth_deg":
                     diff = min(diff, 360.0 - diff)
                 if diff > tol:

@@ -171,6 +171,17 @@ def test_a_bad_anchor_or_height_is_blamed_on_itself_not_on_the_length(setting, k
     assert e.value.key == key and "(from --set)" in e.value.source
 
 
+@pytest.mark.parametrize("setting, key", [
+    ("wire.length_m=.nan", "wire.length_m"),  # was silently replaced by the anchors' 30 m
+    ("wire.azimuth_deg=.inf", "wire.azimuth_deg"),  # was silently replaced by the anchors' 53.1 deg
+    ("wire.azimuth_deg=true", "wire.azimuth_deg"),  # was "azimuth_deg = 1 disagrees with the anchors"
+])
+def test_a_bad_length_or_azimuth_beside_anchors_is_reported_not_replaced(setting, key):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(GREENSBORO, [setting])
+    assert e.value.key == key
+
+
 def test_anchors_too_far_apart_name_the_wire_and_the_limit():
     with pytest.raises(ScenarioError) as e:
         load_scenario(GREENSBORO, ["wire.anchor_a_xy_m=[-1.0e+308, 0]", "wire.anchor_b_xy_m=[1.0e+308, 0]"])
