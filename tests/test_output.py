@@ -228,3 +228,67 @@ def test_a_run_writes_no_nan_or_infinity(sts_run, stationary_run):
     ev = pq.read_table(stationary_run[1].out_dir / "events.parquet").to_pandas()
     assert (ev["decision"] == "brownout").any()  # the bus's own events, with no search state
     assert ev.loc[ev["decision"] == "brownout", "g_best_w"].isna().all()
+
+
+# ---- determinism: same scenario and seed, same outputs; another seed, other noise and clouds ----
+CLOUDS = "scenarios/crystal-cove-clouds-28d.yaml"
+
+
+def _run_cli(out, *sets, subprocess_run: bool = False):
+    import os
+    import subprocess
+    import sys
+
+    from raccoonsim.cli import main
+
+    argv = ["run", CLOUDS, "--days", "2", "--out", str(out), "-q", "--no-plot"]
+    for s in sets:
+        argv += ["--set", s]
+    if subprocess_run:  # another interpreter: another hash seed, nothing shared in memory
+        root = str(Path(__file__).resolve().parents[1])
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]),
+               "PYTHONHASHSEED": "12345"}
+        proc = subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", *argv],
+                              capture_output=True, text=True, timeout=300, env=env, check=False)
+        assert proc.returncode == 0, proc.stderr
+    else:
+        assert main(argv) == 0
+    return (pq.read_table(out / "timeseries.parquet").to_pandas(), pq.read_table(out / "events.parquet").to_pandas())
+
+
+def test_same_scenario_and_seed_give_identical_outputs_row_for_row(tmp_path):
+    ts_a, ev_a = _run_cli(tmp_path / "a")
+    ts_b, ev_b = _run_cli(tmp_path / "b", subprocess_run=True)
+    assert len(ts_a) == 2 * 1440 and len(ev_a) > 10
+    pd.testing.assert_frame_equal(ts_a, ts_b, check_exact=True)
+    pd.testing.assert_frame_equal(ev_a, ev_b, check_exact=True)
+    assert ts_a["pv_power_w"].max() > 0.1  # a day with light in it, not two nights
+
+
+def test_another_seed_gives_other_clouds(tmp_path):
+    # open sky: the seed draws nothing but the clouds (and the sensor's noise)
+    sets = ["canopy.source=none", "policy.kind=stationary"]
+    ts0, _ = _run_cli(tmp_path / "s0", *sets, "seed=0")
+    ts1, _ = _run_cli(tmp_path / "s1", *sets, "seed=1")
+    day = (ts0["pv_power_w"] > 0) | (ts1["pv_power_w"] > 0)
+    assert day.sum() > 600  # two December days of about 10 h
+    differ = (ts0.loc[day, "pv_power_w"] - ts1.loc[day, "pv_power_w"]).abs() > 1e-6
+    assert differ.mean() > 0.5
+    assert (ts0.loc[~day, "pv_power_w"] == 0).all() and (ts1.loc[~day, "pv_power_w"] == 0).all()
+
+
+def test_another_seed_gives_other_sensor_noise(tmp_path):
+    # clear sky, open sky, a robot that never moves: the light is the same for every seed, so the
+    # readings differ by the INA219's noise alone
+    sets = ["weather.model=clearsky", "canopy.source=none", "policy.kind=stationary"]
+    ts0, ev0 = _run_cli(tmp_path / "s0", *sets, "seed=0")
+    ts1, ev1 = _run_cli(tmp_path / "s1", *sets, "seed=1")
+    pd.testing.assert_series_equal(ts0["pv_power_w"], ts1["pv_power_w"], check_exact=True)
+    assert list(ev0["t_s"]) == list(ev1["t_s"])  # the same wake-ups
+    lit = (ev0["measured_w"] > 0.05).to_numpy()
+    assert lit.sum() >= 20
+    noise = (ev0["measured_w"] - ev1["measured_w"]).to_numpy()[lit]
+    assert (noise != 0).mean() > 0.5  # the INA219 quantises: a small noise often rounds to the same code
+    assert abs(noise).max() < 0.05 * ev0["measured_w"].to_numpy()[lit].max()  # noise, not another sky
+    _, ev0_again = _run_cli(tmp_path / "s0b", *sets, "seed=0")
+    pd.testing.assert_series_equal(ev0["measured_w"], ev0_again["measured_w"], check_exact=True)
