@@ -16,6 +16,7 @@ reading and no search state): NaN there is written as Parquet null, infinity is 
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 from pathlib import Path
@@ -64,9 +65,8 @@ class OutputError(RuntimeError):
     """A value the writer refuses to write (NaN or infinity): a bug in the simulation, not bad input."""
 
 
-def _first_bad(values: Any, allow_nan: bool = False) -> int | None:
-    a = np.asarray(values, dtype=float)
-    bad = np.isinf(a) if allow_nan else ~np.isfinite(a)
+def _first_bad(values: Any) -> int | None:
+    bad = ~np.isfinite(np.asarray(values, dtype=float))
     return int(np.argmax(bad)) if bad.any() else None
 
 
@@ -89,9 +89,9 @@ def clean_events(events: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for row in events:
         row = dict(row)
         for name, typ in EVENT_COLUMNS:
-            if not pa.types.is_floating(typ) or row.get(name) is None:
+            if not pa.types.is_floating(typ):
                 continue
-            v = float(row[name])
+            v = math.nan if row.get(name) is None else float(row[name])
             if name in EVENT_OPTIONAL and np.isnan(v):
                 row[name] = None
             elif not np.isfinite(v):

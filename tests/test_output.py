@@ -177,7 +177,8 @@ def test_an_event_without_a_value_is_written_as_null_never_as_nan(tmp_path):
     w.write_day(_day(), [_event(decision="returned", measured_w=nan),
                          _event(decision="brownout", measured_w=nan, g_best_w=nan, x_best_m=nan, step_m=nan,
                                 inertia=nan)])
-    for bad in (_event(measured_w=float("inf")), _event(position_m=nan), _event(t_s=float("-inf"))):
+    for bad in (_event(measured_w=float("inf")), _event(position_m=nan), _event(position_m=None),
+                _event(t_s=float("-inf"))):
         with pytest.raises(OutputError, match="events column"):
             w.write_day(_day(), [bad])
     w.close(None)
