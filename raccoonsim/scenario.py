@@ -715,7 +715,8 @@ def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
 MAX_PO_STEPS = 2000
 
 
-def _po_step_problem(sc: Scenario) -> str | None:
+def _po_step_problem(sc: Scenario, simulate: bool = True) -> str | None:
+    """A P&O step the simulation can take: not too fine for the curve, not so coarse it never settles."""
     if sc.mppt.model != "perturb_observe":
         return None
     from .mppt import iv_curve
@@ -724,6 +725,12 @@ def _po_step_problem(sc: Scenario) -> str | None:
     if voc / sc.mppt.po_step_v > MAX_PO_STEPS:
         return (f"{sc.mppt.po_step_v:g} V is finer than 1/{MAX_PO_STEPS} of the panel's open-circuit voltage "
                 f"({voc:.3g} V, panel.cec_module): give at least {voc / MAX_PO_STEPS:.3g} V")
+    from .mppt import SETTLE_BAND, MpptParams
+
+    # the run's own P&O simulation (cached on disk, so the run that follows does not repeat it)
+    if simulate and not np.isfinite(MpptParams.from_scenario(sc.mppt, sc.panel).settling_s):
+        return (f"with steps of {sc.mppt.po_step_v:g} V the P&O tracker never settles within "
+                f"{SETTLE_BAND:.0%} of the panel's MPP power (it oscillates wider): give a smaller step")
     return None
 
 
@@ -761,7 +768,7 @@ def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
         loop_problem = _speed_loop_problem(sc)
         if loop_problem:
             bad.append(loop_problem)
-    po_problem = _po_step_problem(sc)
+    po_problem = _po_step_problem(sc, simulate=not bad)  # the simulation only for an otherwise sound scenario
     if po_problem:
         bad.append(("mppt.po_step_v", po_problem))
     if sc.weather.model == "file" and not sc.weather.path:
