@@ -91,6 +91,14 @@ BAD_FILES = {
     "shorter_than_a_step": ("simulation:\n  duration_days: 0.0001\n", "simulation.duration_days"),
     "inf": ("wire:\n  length_m: .inf\n", "wire.length_m"),
     "huge": ("simulation:\n  duration_days: 1.0e+300\n", "simulation.duration_days"),
+    # found by tests/test_fuzz.py: each was a traceback, or a silent wrong value
+    "deep_nesting": ("battery:\n  capacity_ah: " + "[" * 2000 + "]" * 2000 + "\n", "invalid YAML at line 2"),
+    "control_character": ("battery:\n  capacity_ah: 2\x07\n", "invalid YAML at line 2, column 17"),
+    "duplicate_key": ("battery:\n  capacity_ah: 2\n  capacity_ah: 3\n", "line 3, column 3: duplicate key"),
+    "zone_folder": ("site:\n  timezone: America\n", "site.timezone: unknown IANA time zone"),
+    "zone_too_long": (f"site:\n  timezone: {'x' * 300}\n", "site.timezone: unknown IANA time zone"),
+    "boolean_as_number": ("sensor:\n  pga_gain: yes\n", "sensor.pga_gain: a boolean is not a valid value"),
+    "boolean_in_a_list": ("converters:\n  boost_curve: [[true, 0.9], [2, 0.95]]\n", "converters.boost_curve"),
 }
 
 
@@ -124,6 +132,44 @@ def test_bad_set_is_one_line_exit_2(setting, needle, tmp_path, capsys):
     assert main(["run", DEFAULT, "--out", str(out), "--set", setting]) == 2
     _one_line_error(capsys.readouterr().err, needle)
     assert not out.exists()
+
+
+def _alias_bomb(levels: int) -> str:
+    """A YAML flow list of 9**levels references to one short list (a few hundred bytes of text)."""
+    if levels == 0:
+        return "&a0 [x, x, x, x, x, x, x, x, x]"
+    return f"&a{levels} [{_alias_bomb(levels - 1)}, " + ", ".join([f"*a{levels - 1}"] * 8) + "]"
+
+
+@pytest.mark.parametrize("value", [_alias_bomb(7), "[" + ", ".join(["1.5"] * 20_000) + "]"],
+                         ids=["alias_bomb", "long_list"])
+def test_a_huge_value_is_quoted_in_a_few_dozen_characters(value, tmp_path, capsys):
+    """The error line quotes the start of the input, never all of it (4.8 million strings, 20 000 numbers)."""
+    path = tmp_path / "huge.yaml"
+    path.write_text(f"battery:\n  capacity_ah: {value}\n")
+    assert main(["validate", str(path)]) == 2
+    line = capsys.readouterr().err.strip()
+    _one_line_error(line, str(path), "battery.capacity_ah: Input should be a valid number (got [")
+    assert len(line) < 300 and "..." in line
+    assert main(["validate", DEFAULT, "--set", f"battery.capacity_ah={value}"]) == 2
+    line = capsys.readouterr().err.strip()
+    _one_line_error(line, "(from --set): battery.capacity_ah: Input should be a valid number (got [")
+    assert len(line) < 300
+
+
+def test_a_set_value_nested_too_deep_is_one_line(capsys):
+    assert main(["validate", DEFAULT, "--set", "battery.capacity_ah=" + "[" * 5000 + "]" * 5000]) == 2
+    _one_line_error(capsys.readouterr().err, "--set: battery.capacity_ah: value is not valid YAML at line 1",
+                    "nested deeper than")
+
+
+def test_an_input_file_error_names_the_scenario_and_the_file(tmp_path, capsys):
+    """With several scenarios on one command line, the line says which one names the missing file."""
+    bad = tmp_path / "site.yaml"
+    bad.write_text("weather: {model: file, path: wx/missing.csv}\n")
+    assert main(["validate", DEFAULT, str(bad)]) == 2
+    _one_line_error(capsys.readouterr().err, f"{bad}: weather.path: no such weather file",
+                    str(tmp_path / "wx" / "missing.csv"))
 
 
 def test_run_replaces_an_earlier_run_but_never_foreign_files(tmp_path, capsys):
@@ -295,3 +341,120 @@ def test_plot_control_draws_a_move_of_a_run(tmp_path, capsys):
     _one_line_error(capsys.readouterr().err, "--move", "moves")
     assert main(["plot", "control", str(tmp_path)]) == 2
     _one_line_error(capsys.readouterr().err, "not a run directory")
+
+
+# ---- impossible physics: one line, exit 2, before the run starts --------------------------------
+GREENSBORO = "scenarios/greensboro-deciduous-year.yaml"  # a 70 m x 60 m canopy raster, x 594990..595060
+
+IMPOSSIBLE = {
+    # an 80 m wire across a raster 70 m wide: anchor B lands 15 m beyond its east edge
+    "wire_longer_than_the_raster": (GREENSBORO, ["wire.anchor_a_xy_m=[594995.0, 3995978.0]",
+                                                 "wire.anchor_b_xy_m=[595075.0, 3995978.0]"],
+                                    "wire.anchor_b_xy_m: (595075.00, 3995978.00) lies outside the raster"),
+    "length_against_the_anchors": (GREENSBORO, ["wire.length_m=100"], "wire: length_m = 100 disagrees"),
+    "anchors_at_one_point": (GREENSBORO, ["wire.anchor_b_xy_m=[595012.0, 3995978.0]"],
+                             "wire: the anchors are less than 0.1 m apart"),
+    "v_min_equal_to_v_max": (DEFAULT, ["battery.v_min=8.2"], "battery.v_min: must be below battery.v_max"),
+    "v_min_above_v_max": (DEFAULT, ["battery.v_max=7", "battery.v_min=7.5"], "battery.v_min"),
+    "restart_at_the_brownout_soc": (DEFAULT, ["battery.restart_soc=0"], "battery.restart_soc"),
+    "boost_below_its_input": (DEFAULT, ["converters.boost_output_v=8"], "converters.boost_output_v"),
+    "logic_floor_above_the_full_pack": (DEFAULT, ["converters.buck_boost_min_input_v=8.5"],
+                                        "converters.buck_boost_min_input_v"),
+    "step_not_dividing_a_day": (DEFAULT, ["simulation.step_s=7"], "simulation.step_s: must divide a day"),
+    "start_beyond_the_wire": (DEFAULT, ["robot.start_m=30.5"], "robot.start_m: must lie on the wire"),
+    # found by the fuzzer: each of these was a traceback, or a run that never ended
+    "speed_loop_without_integral_action": (DEFAULT, ["robot.pid_ki=0"], "robot.pid_ki: the speed loop does not settle"),
+    "speed_loop_with_a_huge_inertia": (DEFAULT, ["robot.motor_inertia_kg_m2=0.5"], "robot.motor_inertia_kg_m2"),
+    "speed_too_slow_to_start": (DEFAULT, ["robot.speed_m_s=1.0e-6"], "robot.speed_m_s: the move"),
+    "po_step_finer_than_the_curve": (DEFAULT, ["mppt.po_step_v=0.001"], "mppt.po_step_v: 0.001 V is finer"),
+    # found by the writer's numeric guard: a summary with mppt_settling_s = inf
+    "po_step_too_coarse_to_settle": (DEFAULT, ["mppt.po_step_v=0.5"], "mppt.po_step_v: with steps of 0.5 V the P&O "
+                                                                       "tracker never settles"),
+    "check_period_of_a_microsecond": (DEFAULT, ["policy.check_period_s=1.0e-6"], "policy.check_period_s"),
+    "pid_period_of_a_microsecond": (DEFAULT, ["robot.pid_period_s=1.0e-6"], "robot.pid_period_s"),
+    "cloud_cycle_of_a_microsecond": (DEFAULT, ["weather.model=clouds", "weather.clouds.broken_cycle_s=1.0e-6"],
+                                     "weather.clouds.broken_cycle_s"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(IMPOSSIBLE))
+def test_impossible_physics_is_one_line_before_the_run_starts(case, tmp_path, capsys, monkeypatch):
+    from raccoonsim import engine
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(engine.Engine, "__init__", no_run)
+    scenario, sets, needle = IMPOSSIBLE[case]
+    out = tmp_path / "out"
+    argv = ["run", scenario, "--out", str(out)]
+    for s in sets:
+        argv += ["--set", s]
+    assert main(argv) == 2
+    _one_line_error(capsys.readouterr().err, f"{scenario} (from --set): ", needle)
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+
+
+def test_impossible_physics_in_the_file_blames_the_file(tmp_path, capsys):
+    path = tmp_path / "pack.yaml"
+    path.write_text("battery:\n  v_max: 8.2\n  v_min: 9\n")
+    assert main(["validate", str(path)]) == 2
+    _one_line_error(capsys.readouterr().err, f"{path}: battery.v_min: must be below battery.v_max")
+
+
+# ---- a failed run: one line, exit 3, no DIR/ and no DIR.partial/ --------------------------------
+def _fail_on_day(monkeypatch, day: int, make_bad):
+    """Patch the writer so that its ``day``-th write_day (counted from 1) gets ``make_bad(columns)``."""
+    from raccoonsim.output import RunWriter
+
+    real = RunWriter.write_day
+    calls = {"n": 0}
+
+    def write_day(self, columns, events):
+        calls["n"] += 1
+        if calls["n"] == day:
+            make_bad(columns)
+        return real(self, columns, events)
+
+    monkeypatch.setattr(RunWriter, "write_day", write_day)
+    return calls
+
+
+def test_a_nan_reaching_the_writer_fails_the_run_and_leaves_no_output(tmp_path, capsys, monkeypatch):
+    def nan_at_noon(columns):
+        columns["pv_power_w"] = columns["pv_power_w"].copy()
+        columns["pv_power_w"][720] = float("nan")
+
+    calls = _fail_on_day(monkeypatch, 2, nan_at_noon)
+    out = tmp_path / "out"
+    assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"]) == 3
+    # t_s = 1 day + 720 min = 129600 s
+    _one_line_error(capsys.readouterr().err, DEFAULT, "internal error: OutputError: timeseries column pv_power_w is nan",
+                    "t_s = 129600")
+    assert calls["n"] == 2  # day 1 was written, the run stopped at day 2
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+
+
+def test_a_run_that_raises_mid_run_leaves_a_clear_message_and_no_output(tmp_path, capsys, monkeypatch):
+    def boom(columns):
+        raise RuntimeError("simulated failure on day 2")
+
+    _fail_on_day(monkeypatch, 2, boom)
+    out = tmp_path / "out"
+    assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q"]) == 3
+    err = capsys.readouterr().err
+    _one_line_error(err, f"{DEFAULT}: the run failed, no output written: internal error: RuntimeError: "
+                         "simulated failure on day 2", "RACCOONSIM_DEBUG=1")
+    assert not out.exists() and not (tmp_path / "out.partial").exists()
+    # an earlier run's DIR/ is not replaced by a failed one
+    assert main(["run", DEFAULT, "--days", "1", "--out", str(out), "-q", "--no-plot"]) == 0
+    before = (out / "summary.json").read_text()
+    _fail_on_day(monkeypatch, 1, boom)
+    assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"]) == 3
+    assert (out / "summary.json").read_text() == before
+    assert not (tmp_path / "out.partial").exists()
+    # and for the developer, the traceback on request
+    monkeypatch.setenv("RACCOONSIM_DEBUG", "1")
+    _fail_on_day(monkeypatch, 1, boom)
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"])
