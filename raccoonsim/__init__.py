@@ -13,14 +13,18 @@ from .loading import load_scenario
 from .scenario import Scenario
 
 
-def run(scenario, out_dir=None, progress=None, source=None):
-    """Simulate ``scenario``; write outputs to ``out_dir`` if given. Returns a RunResult."""
+def run(scenario, out_dir=None, progress=None, source=None, resume=False):
+    """Simulate ``scenario``; write outputs to ``out_dir`` if given. Returns a RunResult.
+
+    ``resume``: ``out_dir`` holds an interrupted run of the same scenario (its checkpoint);
+    continue it from the day after its last checkpoint."""
     from pathlib import Path
 
     from .engine import Engine
     from .output import check_summary
 
-    result = Engine(scenario, source=source).run(Path(out_dir) if out_dir is not None else None, progress=progress)
+    result = Engine(scenario, source=source).run(Path(out_dir) if out_dir is not None else None, progress=progress,
+                                                 resume=resume)
     if result.summary.get("complete"):
         check_summary(result.summary)  # written or not, a NaN or infinity is never returned as a result
     return result

@@ -46,15 +46,15 @@ def _console(stderr: bool = False) -> Console:
     return Console(stderr=stderr, highlight=False, soft_wrap=True, width=width)
 
 
-def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool):
+def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool, resume: bool = False):
     from . import run as api_run
 
     if not show_progress:
-        return api_run(sc, out_dir=out_dir, source=source)
+        return api_run(sc, out_dir=out_dir, source=source, resume=resume)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("days"), TimeElapsedColumn(), console=_console(stderr=True), transient=True) as bar:
         task = bar.add_task(sc.name, total=None)
-        return api_run(sc, out_dir=out_dir, source=source,
+        return api_run(sc, out_dir=out_dir, source=source, resume=resume,
                        progress=lambda done, total: bar.update(task, completed=done, total=total))
 
 
@@ -112,7 +112,8 @@ class _RunFailed(Exception):
 
 
 RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png",
-             "report.html"}
+             "report.html", "parts", "checkpoint.json", "checkpoint.json.tmp", ".timeseries.parquet.tmp",
+             ".events.parquet.tmp"}
 RUN_FILE_PATTERNS = ("control-move-*.png",)  # written into a run directory by `plot control`
 
 
@@ -137,6 +138,8 @@ def run(
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary table."),
     plot: bool = typer.Option(True, "--plot/--no-plot", help="Also draw overview.png (power field, SOC, energy per day)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run (DIR.partial/) from its last "
+                                "checkpoint, with the same scenario, --set and --days."),
 ) -> int:
     """Simulate a scenario; write timeseries.parquet, events.parquet, summary.json and overview.png."""
     sc = load_scenario(scenario, set_, days=days)
@@ -144,19 +147,28 @@ def run(
     partial = out_dir.with_name(out_dir.name + ".partial")
     for d in (out_dir, partial):  # only ever replace what an earlier run wrote
         _check_replaceable(d)
-    if partial.exists():
+    if resume:
+        from .output import read_checkpoint
+
+        if read_checkpoint(partial) is None:
+            raise ScenarioError(str(partial), None, "--resume: no interrupted run to continue here "
+                                                    "(no checkpoint); run without --resume")
+    elif partial.exists():
         shutil.rmtree(partial)
     try:
         with _terminate_as_interrupt():
-            result = _run_one(sc, str(scenario), partial, show_progress=not quiet)
+            result = _run_one(sc, str(scenario), partial, show_progress=not quiet, resume=resume)
             if plot:
                 from .plots import overview_png
 
                 overview_png(partial, result.bus.first_day)
     except KeyboardInterrupt:
-        _console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/")
+        _console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/ "
+                                    f"(continue with --resume)")
         return 130
     except Exception as exc:  # a failed run leaves no output; only an interrupted one keeps its days
+        if resume and isinstance(exc, ScenarioError):
+            raise  # the interrupted run's days stay, for another try
         shutil.rmtree(partial, ignore_errors=True)
         if isinstance(exc, ScenarioError):
             raise

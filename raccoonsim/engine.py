@@ -32,7 +32,8 @@ from .bus import PowerBus, event_row
 from .faults import FaultSchedule
 from .field import PowerField
 from .wire import WireGeometry
-from .output import RunWriter, provenance
+from .errors import ScenarioError
+from .output import RunWriter, provenance, read_checkpoint
 from .scenario import Scenario
 
 
@@ -59,18 +60,42 @@ class Engine:
         self._controller_proc = None
         self._motion_proc = None
 
-    def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None) -> RunResult:
+    def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None,
+            resume: bool = False) -> RunResult:
+        """Run the scenario; with ``out_dir``, write its outputs there, a checkpoint at each
+        day's end. ``resume``: ``out_dir`` holds an interrupted run of the same scenario; the
+        days it finished are simulated again without writing (the run is deterministic: the
+        same scenario and seed give the same rows) and the state at its last checkpoint is
+        checked against the one recorded, then the run goes on writing from the next day."""
         sc = self.sc
         wall0 = _time.perf_counter()
         meta = provenance(sc.to_dict(), self.source)
-        writer = RunWriter(out_dir, sc.site.timezone, meta) if out_dir is not None else None
+        scenario_sha = _sha(meta["scenario"])
+        ck = None
+        if resume:
+            ck = read_checkpoint(out_dir) if out_dir is not None else None
+            if ck is None:
+                raise ScenarioError(str(out_dir), None, "nothing to resume: no checkpoint (run without --resume)")
+            if ck.get("scenario_sha256") != scenario_sha:
+                raise ScenarioError(str(out_dir), None, "cannot resume: it was written by another scenario "
+                                                        "(or other --set/--days); run without --resume")
+        writer = (RunWriter(out_dir, sc.site.timezone, meta, resume_day=ck["day"] if ck else None)
+                  if out_dir is not None else None)
         n_days = self.field.n_days()
 
         def on_day(day: int, cols: dict, events: list) -> None:
             if writer is not None:
-                for ev in events:
-                    ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
-                writer.write_day(cols, events)
+                state = {"scenario_sha256": scenario_sha, "state_sha256": _state_digest(bus, writer, events)}
+                if ck is not None and day <= ck["day"]:  # replaying what the interrupted run wrote
+                    if day == ck["day"] and state["state_sha256"] != ck["state_sha256"]:
+                        raise ScenarioError(str(out_dir), None, "cannot resume: simulating the written days "
+                                                                "again does not reproduce the checkpoint's state "
+                                                                "(another version or other input files?)")
+                else:
+                    for ev in events:
+                        ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
+                    writer.write_day(cols, events, day)
+                    writer.checkpoint(day, state)
             if progress is not None:
                 progress(day + 1, n_days)
 
@@ -293,3 +318,26 @@ class Engine:
             "moving_s": bus.moving_s,
             "energy_positive": energy_positive,
         }
+
+
+def _sha(obj: Any) -> str:
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _state_digest(bus: PowerBus, writer: RunWriter, events: list) -> str:
+    """A hash of the state at a day's end that a resumed run must reproduce: the pack, the
+    ledger, the robot, the sensor's random generator, and how many rows and events exist."""
+    st = bus.bstate
+    led = bus.ledger
+    state = {
+        "battery": [st.soc, list(st.v_rc), st.capacity_ah, st.throughput_ah, st.charging_enabled],
+        "ledger": [getattr(led, f) for f in sorted(vars(led))],
+        "robot": [bus.position_m, bus.alive, bus.boots, bus.brownouts, bus.distance_m, bus.motor_stops],
+        "rng": bus.sensor.rng.bit_generator.state,
+        "rows": bus.t_s,
+        "events": len(events),
+    }
+    return _sha(state)

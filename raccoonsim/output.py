@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -157,50 +158,106 @@ def _schema(columns: list[tuple[str, pa.DataType]], tz: str, meta: dict[str, Any
 
 
 class RunWriter:
-    """Streams a run's rows to Parquet, a row group per simulated day."""
+    """Writes a run's rows to Parquet, crash-safe: each simulated day goes to its own part files
+    (``parts/day-NNNNN.ts.parquet`` and ``.ev.parquet``, each written to a temporary name and
+    renamed, so a killed process leaves only whole days), then ``checkpoint.json`` names the
+    last day whose parts are complete. :meth:`close` joins the parts into
+    ``timeseries.parquet`` and ``events.parquet`` (a row group per day); a finished run then
+    drops the parts and the checkpoint, an interrupted one keeps them for ``--resume``.
+    ``resume_day``: continue a run whose days up to and including it are already written.
+    """
 
-    def __init__(self, out_dir: Path, tz: str, meta: dict[str, Any]):
+    PARTS = "parts"
+    CHECKPOINT = "checkpoint.json"
+
+    def __init__(self, out_dir: Path, tz: str, meta: dict[str, Any], resume_day: int | None = None):
         self.out_dir = Path(out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.parts = self.out_dir / self.PARTS
+        self.parts.mkdir(parents=True, exist_ok=True)
         self.meta = meta
         self.ts_schema = _schema(TIMESERIES_COLUMNS, tz, meta)
         self.ev_schema = _schema(EVENT_COLUMNS, tz, meta)
-        self._ts = pq.ParquetWriter(self.out_dir / "timeseries.parquet", self.ts_schema)
-        self._ev = pq.ParquetWriter(self.out_dir / "events.parquet", self.ev_schema)
         self.rows_written = 0
         self.events_written = 0
+        for f in sorted(self.parts.iterdir()):  # a resumed run keeps the days it had finished
+            day = _part_day(f.name)
+            if resume_day is None or day is None or day > resume_day:
+                f.unlink()
+            elif f.name.endswith(".ts.parquet"):
+                self.rows_written += pq.ParquetFile(f).metadata.num_rows
+            elif f.name.endswith(".ev.parquet"):
+                self.events_written += pq.ParquetFile(f).metadata.num_rows
 
-    def write_day(self, columns: dict[str, np.ndarray], events: list[dict[str, Any]]) -> None:
+    def _write_part(self, table: pa.Table, name: str) -> None:
+        tmp = self.parts / f".{name}.tmp"
+        pq.write_table(table, tmp)
+        os.replace(tmp, self.parts / name)
+
+    def write_day(self, columns: dict[str, np.ndarray], events: list[dict[str, Any]], day: int = 0) -> None:
         """Write one day; a NaN or infinity anywhere it must not be raises :class:`OutputError` first."""
         check_timeseries(columns)
         rows = clean_events(events)
         data = {f.name: columns[f.name] for f in self.ts_schema}
         data["time"] = pa.array(columns["time"], type=self.ts_schema.field("time").type)
         table = pa.Table.from_pydict(data, schema=self.ts_schema)
-        self._ts.write_table(table)
-        self.rows_written += table.num_rows
         if rows:
             ev = pa.Table.from_pylist(rows, schema=self.ev_schema)
-            self._ev.write_table(ev)
+            self._write_part(ev, f"day-{day:05d}.ev.parquet")
             self.events_written += ev.num_rows
+        self._write_part(table, f"day-{day:05d}.ts.parquet")  # last: a day is done when its rows are
+        self.rows_written += table.num_rows
+
+    def checkpoint(self, day: int, state: dict[str, Any]) -> None:
+        """Record that the days up to ``day`` are written, with the state at that day's end."""
+        write_json_atomic(self.out_dir / self.CHECKPOINT, {"day": day, **state})
 
     def write_events(self, events: list[dict[str, Any]]) -> None:
         """Events after the last day's rows (e.g. a fault applied at the run's end)."""
-        if events:
-            ev = pa.Table.from_pylist(events, schema=self.ev_schema)
-            self._ev.write_table(ev)
+        rows = clean_events(events)
+        if rows:
+            ev = pa.Table.from_pylist(rows, schema=self.ev_schema)
+            self._write_part(ev, "day-99999.ev.parquet")
             self.events_written += ev.num_rows
 
+    def _join(self, suffix: str, schema: pa.Schema, name: str) -> None:
+        files = sorted(f for f in self.parts.iterdir() if f.name.endswith(suffix) and not f.name.startswith("."))
+        tmp = self.out_dir / f".{name}.tmp"
+        with pq.ParquetWriter(tmp, schema) as w:
+            for f in files:
+                w.write_table(pq.read_table(f, schema=schema))
+        os.replace(tmp, self.out_dir / name)
+
     def close(self, summary: dict[str, Any] | None) -> None:
-        """Close the Parquet files and write ``summary.json``: a completed run's must be all finite."""
-        self._ts.close()
-        self._ev.close()
+        """Join the parts into the two Parquet files and write ``summary.json`` (a completed
+        run's must be all finite; it also drops the parts and the checkpoint)."""
+        self._join(".ts.parquet", self.ts_schema, "timeseries.parquet")
+        self._join(".ev.parquet", self.ev_schema, "events.parquet")
+        complete = summary is not None and summary.get("complete", True)
         if summary is not None:
-            if summary.get("complete", True):
+            if complete:
                 check_summary(summary)
             else:
                 summary = _nulls_for_non_finite(summary)
             write_json_atomic(self.out_dir / "summary.json", {**summary, "provenance": self.meta})
+        if complete:
+            shutil.rmtree(self.parts, ignore_errors=True)
+            (self.out_dir / self.CHECKPOINT).unlink(missing_ok=True)
+
+
+def read_checkpoint(out_dir: Path) -> dict[str, Any] | None:
+    """The checkpoint of an interrupted run in ``out_dir`` (None if there is none)."""
+    path = Path(out_dir) / RunWriter.CHECKPOINT
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _part_day(name: str) -> int | None:
+    try:
+        return int(name.split("-")[1].split(".")[0]) if name.startswith("day-") else None
+    except (IndexError, ValueError):
+        return None
 
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:

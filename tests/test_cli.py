@@ -237,12 +237,11 @@ def test_a_killed_long_run_keeps_the_days_already_simulated(sig, tmp_path):
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
-        # wait until a few days have been written (row groups of 1440 rows -> file grows)
+        # wait until a few days have been written (a part file per finished day)
         while time.monotonic() < deadline:
-            f = partial / "timeseries.parquet"
-            if f.exists() and f.stat().st_size > 200_000:
+            if len(list((partial / "parts").glob("day-*.ts.parquet"))) >= 3:
                 break
-            time.sleep(0.1)
+            time.sleep(0.05)
         assert proc.poll() is None, "the run ended before it could be interrupted"
         proc.send_signal(getattr(signal, sig))
         _, err = proc.communicate(timeout=60)
@@ -410,11 +409,11 @@ def _fail_on_day(monkeypatch, day: int, make_bad):
     real = RunWriter.write_day
     calls = {"n": 0}
 
-    def write_day(self, columns, events):
+    def write_day(self, columns, events, day_index=0):
         calls["n"] += 1
         if calls["n"] == day:
             make_bad(columns)
-        return real(self, columns, events)
+        return real(self, columns, events, day_index)
 
     monkeypatch.setattr(RunWriter, "write_day", write_day)
     return calls
