@@ -198,7 +198,7 @@ def validate(
     scenarios: list[Path] = typer.Argument(..., help="Scenario YAML files."),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
 ) -> int:
-    """Check scenario files against the schema only; nothing is simulated."""
+    """Check scenario files (schema, cross-checks, the files they name); no run is simulated."""
     bad = 0
     for path in scenarios:
         try:
