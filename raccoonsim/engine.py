@@ -88,9 +88,7 @@ class Engine:
                 state = {"scenario_sha256": scenario_sha, "state_sha256": _state_digest(bus, writer, events)}
                 if ck is not None and day <= ck["day"]:  # replaying what the interrupted run wrote
                     if day == ck["day"] and state["state_sha256"] != ck["state_sha256"]:
-                        raise ScenarioError(str(out_dir), None, "cannot resume: simulating the written days "
-                                                                "again does not reproduce the checkpoint's state "
-                                                                "(another version or other input files?)")
+                        raise _ResumeMismatch()
                 else:
                     for ev in events:
                         ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
@@ -110,7 +108,12 @@ class Engine:
                 env.process(self._reset(env, bus, t))
         complete = False
         try:
-            env.run(until=bus.end_s)
+            try:
+                env.run(until=bus.end_s)
+            except _ResumeMismatch:  # (raised inside a SimPy process: a plain exception, mapped here)
+                raise ScenarioError(str(out_dir), None, "cannot resume: simulating the written days again does "
+                                                        "not reproduce the checkpoint's state (another version "
+                                                        "or other input files?)") from None
             bus.advance(bus.end_s)
             if self.faults.fades:
                 bus.fade_capacity(self.faults.capacity_factor(bus.end_s), bus.end_s)
@@ -341,3 +344,7 @@ def _state_digest(bus: PowerBus, writer: RunWriter, events: list) -> str:
         "events": len(events),
     }
     return _sha(state)
+
+
+class _ResumeMismatch(Exception):
+    """A resumed run's replay did not reproduce the checkpoint's state."""
