@@ -5,12 +5,19 @@ Public API::
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", overrides=["policy.kind=stationary"])
     result = raccoonsim.run(sc, out_dir="out/cc")
     result.summary["energy_positive"]
+
+    plan = raccoonsim.load_sweep("sweep.yaml")            # every run validated, none started
+    raccoonsim.run_sweep(plan, "out/sweep").summary       # on Dask; a DataFrame, a row per run
+    raccoonsim.size("scenarios/crystal-cove-28d.yaml", "battery.capacity_ah", 0.5, 4).value
 """
 
 from ._version import __version__
 from .errors import ScenarioError
 from .loading import load_scenario
 from .scenario import Scenario
+from .sizing import size
+from .sweep import run_sweep
+from .sweepfile import load_sweep
 
 
 def run(scenario, out_dir=None, progress=None, source=None):
@@ -22,4 +29,4 @@ def run(scenario, out_dir=None, progress=None, source=None):
     return Engine(scenario, source=source).run(Path(out_dir) if out_dir is not None else None, progress=progress)
 
 
-__all__ = ["__version__", "ScenarioError", "Scenario", "load_scenario", "run"]
+__all__ = ["__version__", "ScenarioError", "Scenario", "load_scenario", "load_sweep", "run", "run_sweep", "size"]
