@@ -19,8 +19,7 @@ from typing import Any, Optional
 
 import typer
 from rich.console import Console
-from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                           TimeRemainingColumn)
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from . import __version__
@@ -229,7 +228,9 @@ def sweep(
                     TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=err))
                 task = bar.add_task(sweep_file.stem, total=len(plan.runs))
-                progress = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
+
+                def progress(done: int, total: int) -> None:
+                    bar.update(task, completed=done, total=total)
             res = run_sweep(plan, out, scheduler=scheduler, workers=workers, timeseries=timeseries,
                             retry_failed=retry_failed, warm_cache=warm_cache, progress=progress)
     except KeyboardInterrupt:

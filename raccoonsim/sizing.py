@@ -172,7 +172,7 @@ def _size_on(client: Any, scenario: str | Path, key: str, lo: float, hi: float, 
 
     k = n_workers(client)
     lo_ok, hi_ok = evaluate([lo, hi], ends)
-    common = dict(key=key, lo=lo, hi=hi, tol=tol, workers=k, history=history)
+    common = {"key": key, "lo": lo, "hi": hi, "tol": tol, "workers": k, "history": history}
     if not hi_ok:
         return SizeResult(status="hi_fails", value=None, summary=None, fail_value=hi, fail_summary=summaries[hi],
                           rounds=1, runs=2, **common)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from .cluster import dask_client, run_task
+from .errors import ScenarioError
 from .sweepfile import Plan, PlannedRun, load_sweep, plan_sweep
 
 __all__ = ["SweepResult", "consolidate", "execute", "load_sweep", "plan_sweep", "run_sweep"]
@@ -224,8 +225,11 @@ def run_sweep(sweep: str | Path | Plan | dict[str, Any], out_dir: str | Path, cl
     else:
         plan = load_sweep(sweep, days=days)
     out = Path(out_dir)
+    try:
+        (out / ROW_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file in the way, no permission: before any cluster starts
+        raise ScenarioError(str(out), None, f"cannot make the output directory: {exc.strerror or exc}") from None
     if client is None and all(_done(out, r, timeseries, retry_failed) for r in plan.runs):
-        out.mkdir(parents=True, exist_ok=True)
         table = consolidate(plan, out)
         failed = sum(e is not None for e in table.column("error").to_pylist())
         n = len(plan.runs)
