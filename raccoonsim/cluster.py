@@ -16,12 +16,12 @@ from .loading import scenario_from_dict
 
 # ---- on a worker ---------------------------------------------------------------------------
 def run_task(scenario: dict[str, Any], source: str | None, timeseries: bool) -> dict[str, Any]:
-    """One run on a Dask worker: its summary (or its error), wall time and, if asked, its files' bytes."""
+    """One run on a Dask worker: its summary (or its error), wall and CPU time and, if asked, its files' bytes."""
     import tempfile
 
     from . import run
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     out: dict[str, Any] = {"summary": None, "error": None, "timeseries": None, "events": None,
                            "worker_pid": os.getpid()}
     try:
@@ -37,6 +37,7 @@ def run_task(scenario: dict[str, Any], source: str | None, timeseries: bool) -> 
     except Exception as exc:  # noqa: BLE001 - the run failed: its row says why, the sweep goes on
         out["error"] = " ".join(f"{type(exc).__name__}: {exc}".split())
     out["wall_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.thread_time() - c0  # this thread's CPU: below wall_s when the cores are shared
     return out
 
 

@@ -87,7 +87,8 @@ def _record(out: Path, run: PlannedRun, res: dict[str, Any]) -> None:
         if res.get(name) is not None:
             _write_bytes_atomic(out / sub / f"run_id={run.run_id}" / f"{name}.parquet", res[name])
     row = {"run_id": run.run_id, "params": run.params, "replicate": run.replicate, "seed": run.seed,
-           "error": res.get("error"), "wall_s": res.get("wall_s"), "summary": res.get("summary")}
+           "error": res.get("error"), "wall_s": res.get("wall_s"), "cpu_s": res.get("cpu_s"),
+           "summary": res.get("summary")}
     text = json.dumps(row, default=_json_default)
     _write_bytes_atomic(_row_path(out, run.run_id), text.encode())
 
@@ -145,7 +146,7 @@ def execute(plan: Plan, out_dir: str | Path, client: Any, timeseries: bool = Fal
             try:
                 res = fut.result()
             except Exception as exc:  # noqa: BLE001 - the worker died (KilledWorker) or the task was lost
-                res = {"error": " ".join(f"{type(exc).__name__}: {exc}".split()), "wall_s": None}
+                res = {"error": " ".join(f"{type(exc).__name__}: {exc}".split())}
             fut.release()
             _record(out, run, res)
             computed += 1
@@ -176,9 +177,9 @@ def consolidate(plan: Plan, out_dir: str | Path):
     """Rebuild ``summary.parquet`` from ``rows/``: the plan's finished runs in plan order.
 
     Columns: the axes (by dotted key), ``replicate``, ``run_seed``, ``run_id``, ``error``,
-    ``wall_s`` (the run's time on its worker, scenario to summary), then the run's summary
-    keys (its ``wall_s`` renamed ``engine_wall_s``). Rows in ``rows/`` that the plan does not
-    ask for are left out of the table (and left on disk).
+    ``wall_s`` and ``cpu_s`` (the run's wall and CPU time on its worker, scenario to
+    summary), then the run's summary keys (its ``wall_s`` renamed ``engine_wall_s``). Rows
+    in ``rows/`` that the plan does not ask for are left out of the table (and left on disk).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -187,13 +188,13 @@ def consolidate(plan: Plan, out_dir: str | Path):
     from .output import git_revision
 
     out = Path(out_dir)
-    rows, columns = [], dict.fromkeys([*plan.keys, "replicate", "run_seed", "run_id", "error", "wall_s"])
+    rows, columns = [], dict.fromkeys([*plan.keys, "replicate", "run_seed", "run_id", "error", "wall_s", "cpu_s"])
     for r in plan.runs:
         rec = _read_row(_row_path(out, r.run_id))
         if rec is None:
             continue
         row = {**r.params, "replicate": r.replicate, "run_seed": r.seed, "run_id": r.run_id,
-               "error": rec.get("error"), "wall_s": rec.get("wall_s")}
+               "error": rec.get("error"), "wall_s": rec.get("wall_s"), "cpu_s": rec.get("cpu_s")}
         for k, v in (rec.get("summary") or {}).items():
             row.setdefault("engine_wall_s" if k == "wall_s" else k, v)
         columns.update(dict.fromkeys(row))

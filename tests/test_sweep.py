@@ -202,6 +202,17 @@ def test_a_failing_run_is_recorded_and_the_others_succeed(client, tmp_path):
     assert (retried.skipped, retried.computed, retried.failed) == (2, 1, 1)
 
 
+def test_warm_cache_runs_every_run_and_changes_no_result(client, tmp_path):
+    path = _write(tmp_path, f"scenario: {DEFAULT}\ndays: 1\ngrid:\n  seed: [5, 6]\n  battery.capacity_ah: [1.0, 2.0]\n")
+    warm = raccoonsim.run_sweep(path, tmp_path / "warm", client=client, warm_cache=True)
+    cold = raccoonsim.run_sweep(path, tmp_path / "cold", client=client)
+    assert warm.computed == cold.computed == 4
+    cols = ["seed", "battery.capacity_ah", "run_id", "harvested_wh", "min_soc", "distance_m"]
+    pd.testing.assert_frame_equal(warm.summary[cols], cold.summary[cols])
+    # two seeds, two stands: the same battery harvests differently under each
+    assert (warm.summary.groupby("battery.capacity_ah")["harvested_wh"].nunique() == 2).all()
+
+
 def test_a_killed_sweep_reruns_only_the_missing_runs(tmp_path):
     n = 10
     path = _write(tmp_path, f"""scenario: {DEFAULT}
@@ -224,7 +235,7 @@ grid:
         proc.communicate()
     before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in rows.glob("*.json")}
     assert 2 <= len(before) < n
-    done = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=180)
+    done = subprocess.run(argv, check=False, cwd=ROOT, capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
     m = re.search(r"(\d+) runs: (\d+) run now, (\d+) already done, 0 failed", done.stdout)
     assert m, done.stdout
