@@ -69,7 +69,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     env = {"RACCOONSIM_CACHE_DIR": str(where) if where is not None else "off"}
     # Dask's workers start with MALLOC_TRIM_THRESHOLD_ set (to hand freed memory back to the
     # OS); setting it turns off glibc's adaptive mmap threshold, so every large numpy
-    # temporary is mapped and unmapped afresh: a 28-day run took 1.6 s -> 2.0-2.5 s. Unset.
+    # temporary is mapped and unmapped afresh: a 28-day run's CPU time went 1.7 s -> 2.0 s. Unset.
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), \
             LocalCluster(n_workers=workers or CPU_COUNT, threads_per_worker=1, processes=True,
                          dashboard_address=None, silence_logs=logging.ERROR, env=env) as cluster, \
