@@ -186,20 +186,34 @@ grid:
 
 
 def test_a_failing_run_is_recorded_and_the_others_succeed(client, tmp_path):
-    # without integral action the speed loop never settles: the scenario validates, the first move raises
-    raccoonsim.load_scenario(DEFAULT, ["robot.pid_ki=0"], days=1)
-    path = _write(tmp_path, f"scenario: {DEFAULT}\ndays: 1\ngrid:\n  robot.pid_ki: [0.0, 4.0, 8.0]\n")
-    res = raccoonsim.run_sweep(path, tmp_path / "out", client=client)
+    # every run's scenario is valid when the sweep is planned; then one run's weather file goes
+    # missing (a deleted or unmounted file): that run fails in its worker, the others go on
+    import shutil
+
+    import pvlib
+
+    tmy = Path(pvlib.__file__).parent / "data" / "723170TYA.CSV"
+    files = []
+    for name in ("a.csv", "b.csv", "c.csv"):
+        shutil.copy(tmy, tmp_path / name)
+        files.append(str(tmp_path / name))
+    plan = plan_sweep({"scenario": str(DEFAULT), "days": 1,
+                       "grid": {"weather.path": files, "weather.model": ["file"], "weather.year": ["typical"]}})
+    os.remove(files[1])
+    res = raccoonsim.run_sweep(plan, tmp_path / "out", client=client)
     assert (res.total, res.computed, res.failed) == (3, 3, 1)
-    df = res.summary.set_index("robot.pid_ki")
-    assert "speed loop does not settle" in df.loc[0.0, "error"]
-    assert np.isnan(df.loc[0.0, "harvested_wh"])
-    assert df.loc[[4.0, 8.0], "error"].isna().all() and df.loc[[4.0, 8.0], "energy_positive"].all()
-    assert df.loc[4.0, "harvested_wh"] == pytest.approx(_direct([])["harvested_wh"], rel=1e-9)
-    again = raccoonsim.run_sweep(path, tmp_path / "out", client=client)
+    df = res.summary.set_index("weather.path")
+    assert "b.csv" in df.loc[files[1], "error"]
+    assert np.isnan(df.loc[files[1], "harvested_wh"])
+    ok = [files[0], files[2]]
+    assert df.loc[ok, "error"].isna().all()
+    direct = _direct(["weather.model=file", f"weather.path={files[0]}", "weather.year=typical"])
+    assert df.loc[files[0], "harvested_wh"] == pytest.approx(direct["harvested_wh"], rel=1e-9)
+    again = raccoonsim.run_sweep(plan, tmp_path / "out", client=client)
     assert (again.skipped, again.computed, again.failed) == (3, 0, 1)
-    retried = raccoonsim.run_sweep(path, tmp_path / "out", client=client, retry_failed=True)
-    assert (retried.skipped, retried.computed, retried.failed) == (2, 1, 1)
+    shutil.copy(tmy, files[1])  # the file is back: --retry-failed runs only that run
+    retried = raccoonsim.run_sweep(plan, tmp_path / "out", client=client, retry_failed=True)
+    assert (retried.skipped, retried.computed, retried.failed) == (2, 1, 0)
 
 
 def test_warm_cache_runs_every_run_and_changes_no_result(client, tmp_path):
