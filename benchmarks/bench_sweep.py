@@ -22,11 +22,11 @@ It prints the speed-up and what Dask adds per run:
   from an overhead;
 - the round trip of an empty task.
 
-With ``--cold`` it also runs the sweep once on fresh clusters with an empty cache, without
-and with ``warm_cache`` (one run per distinct canopy first), to see whether warming pays.
+With ``--cold`` it also runs the sweep on fresh clusters with an empty cache, without and with
+``warm_cache`` (one run per distinct canopy first), alternating, to see whether warming pays.
 
     python benchmarks/bench_sweep.py                 # 3 repetitions (about 3 minutes on 2 cores)
-    python benchmarks/bench_sweep.py --reps 1 --cold
+    python benchmarks/bench_sweep.py --reps 5 --cold # and the cold-cache comparison (about 12 minutes)
 """
 
 from __future__ import annotations
@@ -87,16 +87,21 @@ def _round_trip_s(client, n: int = 50) -> float:
     return statistics.median(ts)
 
 
-def _cold(plan, workers: int, scratch: Path) -> None:
+def _cold(plan, workers: int, scratch: Path, reps: int) -> None:
     from raccoonsim.cluster import dask_client
 
-    print("\ncold cache (fresh cluster and empty cache each; one sweep each):")
+    print("\ncold cache: a fresh cluster and an empty cache for each sweep, without and with warm_cache, alternating:")
+    walls: dict[bool, list[float]] = {False: [], True: []}
+    for rep in range(reps):
+        for warm in (False, True):
+            os.environ["RACCOONSIM_CACHE_DIR"] = tempfile.mkdtemp(dir=scratch, prefix="cache-")
+            with dask_client(workers=workers) as client:
+                wall, runs, _ = _cluster(plan, client, scratch, warm_cache=warm)
+            walls[warm].append(wall)
+            print(f"  rep {rep + 1}: warm_cache={warm!s:5}  sweep {wall:6.2f} s   slowest run {max(runs):.2f} s, "
+                  f"median run {statistics.median(runs):.2f} s", flush=True)
     for warm in (False, True):
-        os.environ["RACCOONSIM_CACHE_DIR"] = tempfile.mkdtemp(dir=scratch, prefix="cache-")
-        with dask_client(workers=workers) as client:
-            wall, runs, _ = _cluster(plan, client, scratch, warm_cache=warm)
-        print(f"  warm_cache={warm!s:5}  sweep {wall:6.2f} s   first run {max(runs):.2f} s, "
-              f"median run {statistics.median(runs):.2f} s")
+        print(f"  warm_cache={warm!s:5}  median sweep {statistics.median(walls[warm]):6.2f} s")
 
 
 def main() -> None:
@@ -152,7 +157,7 @@ def main() -> None:
           f"waited for a core)")
     print(f"empty task round trip: {rtt * 1e3:.1f} ms; cluster start-up: {startup:.2f} s")
     if args.cold:
-        _cold(plan, args.workers, scratch)
+        _cold(plan, args.workers, scratch, args.reps)
     print(f"load average at end {os.getloadavg()[0]:.2f}")
 
 
