@@ -79,8 +79,8 @@ class Engine:
             if ck.get("scenario_sha256") != scenario_sha:
                 raise ScenarioError(str(out_dir), None, "cannot resume: it was written by another scenario "
                                                         "(or other --set/--days); run without --resume")
-        writer = (RunWriter(out_dir, sc.site.timezone, meta, resume_day=ck["day"] if ck else None)
-                  if out_dir is not None else None)
+        writer = (RunWriter(out_dir, sc.site.timezone, meta, resume_day=ck["day"] if ck else None,
+                            start=self.field.start) if out_dir is not None else None)
         n_days = self.field.n_days()
 
         def on_day(day: int, cols: dict, events: list) -> None:
@@ -90,8 +90,6 @@ class Engine:
                     if day == ck["day"] and state["state_sha256"] != ck["state_sha256"]:
                         raise _ResumeMismatch()
                 else:
-                    for ev in events:
-                        ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
                     writer.write_day(cols, events, day)
                     writer.checkpoint(day, state)
             if progress is not None:
@@ -118,8 +116,6 @@ class Engine:
             if self.faults.fades:
                 bus.fade_capacity(self.faults.capacity_factor(bus.end_s), bus.end_s)
             if writer is not None and bus.events:  # events after the last row (the run's end)
-                for ev in bus.events:
-                    ev["time"] = self.field.start + pd.Timedelta(seconds=float(ev["t_s"]))
                 writer.write_events(bus.events)
                 bus.events = []
             complete = True

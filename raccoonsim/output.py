@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -102,6 +103,35 @@ def clean_events(events: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def events_table(events: list[dict[str, Any]], schema: pa.Schema, start: Any = None) -> pa.Table:
+    """The day's event rows as a table of ``schema``: "no value" (NaN) as null in the optional
+    columns, any other non-finite number :class:`OutputError` (as :func:`clean_events`, by
+    column). ``time`` is computed from ``t_s`` and ``start`` (a tz-aware Timestamp) where the
+    rows have none."""
+    cols: dict[str, Any] = {}
+    for name, typ in EVENT_COLUMNS:
+        vals = [row.get(name) for row in events]
+        if pa.types.is_floating(typ):
+            a = np.array([math.nan if v is None else float(v) for v in vals], dtype=float)
+            bad = ~np.isfinite(a)
+            if name in EVENT_OPTIONAL:
+                bad &= ~np.isnan(a)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise OutputError(f"events column {name} is {a[i]} in the {events[i].get('decision')!r} "
+                                  f"row at t_s = {events[i].get('t_s')}; a run never writes NaN or infinity")
+            cols[name] = pa.array(a, type=typ, mask=np.isnan(a) if name in EVENT_OPTIONAL else None)
+        else:
+            cols[name] = pa.array(vals, type=typ)
+    ttype = schema.field("time").type
+    if start is not None and all("time" not in row for row in events):
+        t_ns = pd.Timestamp(start).value + np.round(cols["t_s"].to_numpy(zero_copy_only=False) * 1e9).astype(np.int64)
+        cols["time"] = pa.array(t_ns, type=pa.timestamp("ns")).cast(ttype)
+    else:
+        cols["time"] = pa.array([row.get("time") for row in events], type=ttype)
+    return pa.Table.from_pydict({f.name: cols[f.name] for f in schema}, schema=schema)
+
+
 def check_summary(summary: dict[str, Any]) -> None:
     """Every number of a completed run's summary is finite, or :class:`OutputError`."""
     for key, v in summary.items():
@@ -170,7 +200,9 @@ class RunWriter:
     PARTS = "parts"
     CHECKPOINT = "checkpoint.json"
 
-    def __init__(self, out_dir: Path, tz: str, meta: dict[str, Any], resume_day: int | None = None):
+    def __init__(self, out_dir: Path, tz: str, meta: dict[str, Any], resume_day: int | None = None,
+                 start: Any = None):
+        self.start = start  # the run's start (events' times from their t_s)
         self.out_dir = Path(out_dir)
         self.parts = self.out_dir / self.PARTS
         self.parts.mkdir(parents=True, exist_ok=True)
@@ -179,6 +211,14 @@ class RunWriter:
         self.ev_schema = _schema(EVENT_COLUMNS, tz, meta)
         self.rows_written = 0
         self.events_written = 0
+        # a fresh run also streams the two files as it goes (no join at the end); a resumed one
+        # joins its parts, old and new
+        self._stream = None
+        for stale in (".timeseries.parquet.tmp", ".events.parquet.tmp"):  # a killed run's half files
+            (self.out_dir / stale).unlink(missing_ok=True)
+        if resume_day is None:
+            self._stream = (pq.ParquetWriter(self.out_dir / ".timeseries.parquet.tmp", self.ts_schema),
+                            pq.ParquetWriter(self.out_dir / ".events.parquet.tmp", self.ev_schema))
         for f in sorted(self.parts.iterdir()):  # a resumed run keeps the days it had finished
             day = _part_day(f.name)
             if resume_day is None or day is None or day > resume_day:
@@ -189,21 +229,26 @@ class RunWriter:
                 self.events_written += pq.ParquetFile(f).metadata.num_rows
 
     def _write_part(self, table: pa.Table, name: str) -> None:
+        # a journal, read once by _join: no provenance in its footer, no compression
         tmp = self.parts / f".{name}.tmp"
-        pq.write_table(table, tmp)
+        pq.write_table(table.replace_schema_metadata(None), tmp, compression="none", use_dictionary=False,
+                       write_statistics=False)
         os.replace(tmp, self.parts / name)
 
     def write_day(self, columns: dict[str, np.ndarray], events: list[dict[str, Any]], day: int = 0) -> None:
         """Write one day; a NaN or infinity anywhere it must not be raises :class:`OutputError` first."""
         check_timeseries(columns)
-        rows = clean_events(events)
+        ev = events_table(events, self.ev_schema, self.start) if events else None
         data = {f.name: columns[f.name] for f in self.ts_schema}
         data["time"] = pa.array(columns["time"], type=self.ts_schema.field("time").type)
         table = pa.Table.from_pydict(data, schema=self.ts_schema)
-        if rows:
-            ev = pa.Table.from_pylist(rows, schema=self.ev_schema)
+        if ev is not None:
             self._write_part(ev, f"day-{day:05d}.ev.parquet")
+            if self._stream is not None:
+                self._stream[1].write_table(ev)
             self.events_written += ev.num_rows
+        if self._stream is not None:
+            self._stream[0].write_table(table)
         self._write_part(table, f"day-{day:05d}.ts.parquet")  # last: a day is done when its rows are
         self.rows_written += table.num_rows
 
@@ -213,10 +258,11 @@ class RunWriter:
 
     def write_events(self, events: list[dict[str, Any]]) -> None:
         """Events after the last day's rows (e.g. a fault applied at the run's end)."""
-        rows = clean_events(events)
-        if rows:
-            ev = pa.Table.from_pylist(rows, schema=self.ev_schema)
+        if events:
+            ev = events_table(events, self.ev_schema, self.start)
             self._write_part(ev, "day-99999.ev.parquet")
+            if self._stream is not None:
+                self._stream[1].write_table(ev)
             self.events_written += ev.num_rows
 
     def _join(self, suffix: str, schema: pa.Schema, name: str) -> None:
@@ -224,14 +270,19 @@ class RunWriter:
         tmp = self.out_dir / f".{name}.tmp"
         with pq.ParquetWriter(tmp, schema) as w:
             for f in files:
-                w.write_table(pq.read_table(f, schema=schema))
+                w.write_table(pq.read_table(f).replace_schema_metadata(schema.metadata).cast(schema))
         os.replace(tmp, self.out_dir / name)
 
     def close(self, summary: dict[str, Any] | None) -> None:
         """Join the parts into the two Parquet files and write ``summary.json`` (a completed
         run's must be all finite; it also drops the parts and the checkpoint)."""
-        self._join(".ts.parquet", self.ts_schema, "timeseries.parquet")
-        self._join(".ev.parquet", self.ev_schema, "events.parquet")
+        if self._stream is not None:
+            for w, name in zip(self._stream, ("timeseries.parquet", "events.parquet")):
+                w.close()
+                os.replace(self.out_dir / f".{name}.tmp", self.out_dir / name)
+        else:
+            self._join(".ts.parquet", self.ts_schema, "timeseries.parquet")
+            self._join(".ev.parquet", self.ev_schema, "events.parquet")
         complete = summary is not None and summary.get("complete", True)
         if summary is not None:
             if complete:

@@ -77,6 +77,7 @@ def test_resumed_outputs_equal_an_uninterrupted_run(killed_and_resumed):
         if key not in ("wall_s", "provenance"):
             assert sa[key] == sb[key], key
     assert not (out / "parts").exists() and not (out / "checkpoint.json").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["events.parquet", "summary.json", "timeseries.parquet"]
     assert len(pd.read_parquet(out / "timeseries.parquet")) == int(DAYS) * 1440
 
 
