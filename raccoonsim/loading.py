@@ -10,7 +10,7 @@ from __future__ import annotations
 import copy
 import reprlib
 from pathlib import Path
-from typing import Any
+from typing import Any, get_origin
 
 import yaml
 from pydantic import BaseModel, ValidationError
@@ -107,24 +107,54 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
-    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"``, refusing paths the schema lacks."""
+    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"``, refusing paths the schema lacks.
+
+    An entry of a list is named by its index: ``faults.0.duration_h`` (the entry must exist;
+    its keys are those of its ``kind``)."""
     model: type[BaseModel] | None = Scenario
-    node = data
+    node: Any = data
     parts = key.split(".")
     for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[:depth + 1])
+        if isinstance(node, list):  # an entry of a list section, by index
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError("--set", key, f"{'.'.join(parts[:depth])} has no entry {part!r} "
+                                                  f"(entries 0 to {len(node) - 1})" if node else
+                                    f"{'.'.join(parts[:depth])} is empty")
+            if last:
+                node[int(part)] = value
+                return
+            child = node[int(part)]
+            if not isinstance(child, dict):
+                raise ScenarioError("--set", key, f"{where} is not a section")
+            model = _list_item_model(parts[depth - 1], child)
+            node = child
+            continue
         if model is None or part not in model.model_fields:
             raise ScenarioError("--set", key, "unknown key")
-        last = depth == len(parts) - 1
         if last:
             node[part] = value
             return
-        model = _field_model(model, part)
         child = node.get(part)
+        if isinstance(child, list) and get_origin(model.model_fields[part].annotation) is list:
+            node, model = child, None
+            continue
+        model = _field_model(model, part)
         if child is None:
             child = node[part] = {}
         if not isinstance(child, dict):
-            raise ScenarioError("--set", key, f"{'.'.join(parts[:depth + 1])} is not a section")
+            raise ScenarioError("--set", key, f"{where} is not a section")
         node = child
+
+
+def _list_item_model(name: str, item: dict[str, Any]) -> type[BaseModel] | None:
+    """The schema of an entry of the list section ``name`` (the faults: by the entry's kind)."""
+    from .scenario import FAULT_KINDS
+
+    if name == "faults":
+        return FAULT_KINDS.get(item.get("kind"))
+    return None
 
 
 def _validation_error(source: str, exc: ValidationError) -> ScenarioError:

@@ -182,3 +182,14 @@ def test_bad_fault_entries_are_one_line_errors(entry, key, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(path) in err and key in err
     assert not (tmp_path / "o").exists()
+
+
+def test_set_reaches_a_fault_entry_by_its_index(tmp_path, capsys):
+    sc = raccoonsim.load_scenario(WEEK, ["faults.4.gust_s=30", "faults.0.duration_h=5"])
+    assert (sc.faults[4].gust_s, sc.faults[0].duration_h) == (30.0, 5.0)
+    assert sc.faults[1].duration_h == 1.0  # the others untouched
+    for bad, needle in [("faults.9.gust_s=1", "no entry '9'"), ("faults.0.gust_s=1", "unknown key"),
+                        ("faults.two.mode=none", "no entry 'two'")]:
+        assert main(["run", WEEK, "--set", bad, "--out", str(tmp_path / "o"), "-q"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and needle in err and bad.split("=")[0] in err
