@@ -50,6 +50,7 @@ class Ledger:
     converter_loss_j: float = 0.0
     battery_loss_j: float = 0.0
     curtailed_j: float = 0.0
+    payload_j: float = 0.0  # the mission's payload and radio (part of logic_j: the same rail)
 
 
 @dataclass
@@ -116,6 +117,7 @@ class PowerBus:
                                                    else np.random.default_rng(0))
         self.boost, self.buck = conv.from_scenario(sc.converters, sc.battery)
         self.logic_w = sc.loads.logic_w
+        self.payload_w = 0.0  # the mission's payload or radio now, at the logic rail
         self.wire = wire if wire is not None else WireGeometry.from_wire(sc.wire)
         self.bstate = bat.BatteryState.initial(self.bp, sc.battery.initial_soc)
         self.bstate0 = self.bstate
@@ -158,6 +160,8 @@ class PowerBus:
         self._fast_x0 = self.position_m  # position held at _fast_t0 (no move then)
         self._fast_moves: list[_Motion] = []  # moves overlapping [_fast_t0, t_s]
         self._fast_labels: list[tuple[float, str]] = []  # state label changes (time, label)
+        self._fast_payloads: list[tuple[float, float]] = []  # payload changes (time, W)
+        self._fast_payload0 = 0.0
         self._fast_label0 = self.state_label
         self._fast_e_j = 0.0  # worst-case battery-side energy drawn since _fast_t0 (no sun)
         self._fast_soc_room = 0.0  # SOC the pack may lose before a refused load is possible
@@ -262,6 +266,16 @@ class PowerBus:
         self.position_m = x
         self.motion = None
         self.settle_t_s = t_s
+
+    def set_payload(self, power_w: float) -> None:
+        """The mission's payload or radio draws ``power_w`` at the logic rail from now on."""
+        if power_w == self.payload_w:
+            return
+        if self._fast:
+            self._fast_payloads.append((self.t_s, float(power_w)))
+        else:
+            self._drop_ahead()
+        self.payload_w = float(power_w)
 
     def stop_motion(self, t_s: float) -> float:
         """Stop the move in progress at ``t_s`` where the robot is (a stall, a gust, a reset)."""
@@ -435,7 +449,7 @@ class PowerBus:
         pv = day.pv_mpp_w
         available = pv[rows, j] * (1.0 - w) + pv[rows, j + 1] * w
         panel, v_panel, shunt, charge = self._panel_chain(available)
-        logic_out = self.logic_w if self.alive else 0.0
+        logic_out = self.logic_w + self.payload_w if self.alive else 0.0
         draw = self._draw_w(logic_out, 0.0)
         floor = self.buck.min_input_v if self.alive else 0.0
         res = run_stretch(self.bstate, charge - draw, step, self.bp, v_floor=floor)
@@ -467,6 +481,8 @@ class PowerBus:
                                                             self.mp.charger_efficiency).sum()) * step
         n = upto - a.done
         led.logic_j += a.logic_out * step * n
+        if a.logic_out > 0:
+            led.payload_j += self.payload_w * step * n
         led.converter_loss_j += self._converter_loss_w(a.logic_out, 0.0) * step * n
         led.battery_loss_j += float(res.loss_j[sl].sum())
         if not self.alive:
@@ -564,6 +580,8 @@ class PowerBus:
         self._fast_moves = [self.motion] if self.motion is not None else []
         self._fast_labels = []
         self._fast_label0 = self._state_label
+        self._fast_payloads = []
+        self._fast_payload0 = self.payload_w
         self._fast_e_j = 0.0
         return True
 
@@ -576,7 +594,7 @@ class PowerBus:
             t1 = t_end_s if t_end_s < day_end - EPS_S else min(day_end, self.end_s)
             m = self.motion
             moving = m is not None and self.t_s < m.t1_s - EPS_S
-            draw = self._draw_w(self.logic_w, m.motor_w if moving else 0.0)
+            draw = self._draw_w(self.logic_w + self.payload_w, m.motor_w if moving else 0.0)
             e = self._fast_e_j + draw * (t1 - self.t_s)
             drop = e / self._fast_q_j + self._fast_sd_per_s * (t1 - self._fast_t0)
             if draw > self._fast_p_cap or drop >= self._fast_soc_room:
@@ -599,6 +617,15 @@ class PowerBus:
                 if not self._fast_try():
                     self._advance_steps(t_end_s)
                     return
+
+    def sync(self) -> None:
+        """Bring the pack's state up to the clock (for a decision that reads it: the mission's
+        arbitration); the deferred integration then starts afresh from here."""
+        if self._fast:
+            self._fast_flush()
+            self._fast = False
+            self._fast_retry_s = -math.inf
+            self._fast_try()
 
     def flush(self) -> None:
         """Integrate what the clock has passed and is still deferred (at the run's end)."""
@@ -624,7 +651,9 @@ class PowerBus:
         m_t1 = np.array([m.t1_s for m in moves])
         # pieces: the grid rows, split where a move starts or ends (times within EPS_S of a
         # row boundary are on it, as in the row-by-row path)
-        cuts = np.concatenate(([t_a, t_b], np.arange(k_a + 1, k_b + 1) * step, m_t0, m_t1))
+        pay_t = np.array([t for t, _ in self._fast_payloads])
+        pay_w = np.array([self._fast_payload0] + [w for _, w in self._fast_payloads])
+        cuts = np.concatenate(([t_a, t_b], np.arange(k_a + 1, k_b + 1) * step, m_t0, m_t1, pay_t))
         cuts = cuts[(cuts >= t_a) & (cuts <= t_b)]
         near = np.round(cuts / step) * step
         cuts = np.where(np.abs(cuts - near) <= EPS_S, near, cuts)
@@ -652,16 +681,17 @@ class PowerBus:
             x = np.where(moving, m_x0[ii] + m_v[ii] * (mid - m_t0[ii]), held)
             motor = np.where(moving, m_w[ii], 0.0)
             duty = np.where(moving, m_duty[ii], 0.0)
-            draws = np.array([self._draw_w(self.logic_w, w) for w in m_w])
-            closs = np.array([self._converter_loss_w(self.logic_w, w) for w in m_w])
-            draw = np.where(moving, draws[ii], self._draw_w(self.logic_w, 0.0))
-            conv_loss = np.where(moving, closs[ii], self._converter_loss_w(self.logic_w, 0.0))
         else:
             moving = np.zeros(a.size, dtype=bool)
             x = np.full(a.size, self._fast_x0)
             motor = duty = np.zeros(a.size)
-            draw = np.full(a.size, self._draw_w(self.logic_w, 0.0))
-            conv_loss = np.full(a.size, self._converter_loss_w(self.logic_w, 0.0))
+        # the logic rail: the logic and the mission's payload in force at each piece's middle
+        payload = pay_w[np.searchsorted(pay_t, mid, side="right")] if pay_t.size else np.full(a.size, pay_w[0])
+        logic = self.logic_w + payload
+        pairs, inv = np.unique(np.stack([logic, motor]), axis=1, return_inverse=True)
+        inv = inv.ravel()
+        draw = np.array([self._draw_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
+        conv_loss = np.array([self._converter_loss_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
         pos = self.field.positions_m
         j = np.clip(np.searchsorted(pos, x, side="right") - 1, 0, len(pos) - 2)
         w = np.clip((x - pos[j]) / (pos[j + 1] - pos[j]), 0.0, 1.0)
@@ -692,7 +722,8 @@ class PowerBus:
         led.harvested_j += float((panel * dt).sum())
         led.sensor_loss_j += float((shunt * dt).sum())
         led.charger_loss_j += float((mppt_mod.charger_loss_w(panel - shunt, eta_ch) * dt).sum())
-        led.logic_j += self.logic_w * float(dt.sum())
+        led.logic_j += float((logic * dt).sum())
+        led.payload_j += float((payload * dt).sum())
         led.motor_j += float((motor * dt).sum())
         led.converter_loss_j += float((conv_loss * dt).sum())
         led.battery_loss_j += float(path.loss_j.sum())
@@ -707,7 +738,7 @@ class PowerBus:
         sums = {name: np.add.reduceat(v * dt, starts) for name, v in
                 (("e_pv", available), ("e_harv", panel), ("e_motor", motor), ("e_duty", duty),
                  ("e_batt", path.power_w))}
-        sums["e_load"] = self.logic_w * np.add.reduceat(dt, starts)
+        sums["e_load"] = np.add.reduceat(logic * dt, starts)
         v_row = np.minimum.reduceat(v_low, starts)
         r0 = self._row
         for name in ("e_pv", "e_harv", "e_load", "e_motor", "e_duty", "e_batt"):
@@ -761,6 +792,8 @@ class PowerBus:
         self._fast_moves = [self.motion] if self.motion is not None else []
         self._fast_label0 = self._state_label
         self._fast_labels = []
+        self._fast_payloads = []
+        self._fast_payload0 = self.payload_w
         self._smooth = True
         if n_done and rows[n_done - 1] - day.day * self.spd == day.n_steps - 1:
             c["time"] = day.times
@@ -818,7 +851,7 @@ class PowerBus:
             x_mid = self.position_at(0.5 * (t0 + t1))
             available = float(np.interp(x_mid, positions, self._row_field(k)))
             moving = m is not None and t0 < m.t1_s - EPS_S
-            logic_out = self.logic_w if self.alive else 0.0
+            logic_out = self.logic_w + self.payload_w if self.alive else 0.0
             motor_out = m.motor_w if (moving and self.alive) else 0.0
             panel, v_panel, shunt, charge = self._panel_chain(available)
             res, lo, mo = self._battery_step(charge, logic_out, motor_out, dt)
@@ -860,6 +893,8 @@ class PowerBus:
             led.sensor_loss_j += shunt * dt
             led.charger_loss_j += mppt_mod.charger_loss_w(panel - shunt, eta_ch) * dt
             led.logic_j += logic_out * dt
+            if logic_out > 0:
+                led.payload_j += self.payload_w * dt
             led.motor_j += motor_out * dt
             led.converter_loss_j += self._converter_loss_w(logic_out, motor_out) * dt
             led.battery_loss_j += res.loss_j
@@ -890,10 +925,12 @@ class PowerBus:
                 self._finish_row(k)
 
 
-def event_row(t_s: float, decision: str, bus: PowerBus, d: sts.Decision | None = None) -> dict[str, Any]:
+def event_row(t_s: float, decision: str, bus: PowerBus, d: sts.Decision | None = None,
+              detail: str | None = None) -> dict[str, Any]:
     if d is None:  # the bus's own events (brownout, restart): no reading, no search state
         nan = math.nan
         d = sts.Decision(decision, bus.state_label, bus.position_m, nan, nan, nan, nan, nan)
     row = d.as_row()
     row["t_s"] = t_s
+    row["detail"] = detail
     return row

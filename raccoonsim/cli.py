@@ -274,6 +274,14 @@ def compare(
                   f"{r.distance_m:.0f}", f"{r.min_soc:.3f}", "yes" if r.energy_positive else "NO",
                   f"{r.curtailed_wh:.2f}")
     _console().print(t)
+    if sc.mission.stations:
+        tm = Table(title="mission", header_style="bold")
+        for h in ("policy", "tasks due", "done", "completion", "longest gap h"):
+            tm.add_column(h, justify="left" if h == "policy" else "right")
+        for r in df.itertuples():
+            tm.add_row(r.policy, str(r.tasks_due), str(r.tasks_done), f"{r.task_completion:.1%}",
+                       f"{r.max_gap_s / 3600:.1f}")
+        _console().print(tm)
     _console().print("net = harvested - motor - logic (at the loads' rails)")
     _console().print(f"wrote {out_dir}/comparison.parquet, comparison.png")
     return 0

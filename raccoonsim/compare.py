@@ -15,6 +15,8 @@ noise), with only ``policy.kind`` changed. Per policy (columns of ``comparison.p
     energy_positive  no brownout, no motor stop, SOC and voltage above the floor throughout
     curtailed_wh     harvest refused by a full pack (not part of the issue's list: without it
                      an oracle_fraction above 1 cannot be read; see docs/policies.md)
+    tasks_due, tasks_done, task_completion, max_gap_s
+                     the mission's record (docs/mission.md; 0, 0, 1.0, 0 without a mission)
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import pandas as pd
 from .scenario import Scenario
 
 COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "distance_m", "min_soc",
-           "energy_positive", "curtailed_wh"]
+           "energy_positive", "curtailed_wh", "tasks_due", "tasks_done", "task_completion", "max_gap_s"]
 
 
 def net_wh(summary: dict) -> float:
@@ -50,7 +52,10 @@ def compare(sc: Scenario, policies: list[str], source: str | None = None,
         rows.append({"policy": kind, "harvested_wh": s["harvested_wh"], "motor_wh": s["motor_wh"],
                      "net_wh": net_wh(s), "oracle_fraction": np.nan, "distance_m": s["distance_m"],
                      "min_soc": s["min_soc"], "energy_positive": bool(s["energy_positive"]),
-                     "curtailed_wh": s["curtailed_wh"]})
+                     "curtailed_wh": s["curtailed_wh"],
+                     # the mission's record (raccoonsim.mission): 0 due, 1.0 complete without one
+                     "tasks_due": s["tasks_due"], "tasks_done": s["tasks_done"],
+                     "task_completion": s["task_completion"], "max_gap_s": s["max_gap_s"]})
         if on_done is not None:
             on_done(kind, s)
     df = pd.DataFrame(rows, columns=COLUMNS)

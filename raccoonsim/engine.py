@@ -30,6 +30,7 @@ from . import motor as mot
 from . import sts
 from .bus import PowerBus, event_row
 from .faults import FaultSchedule
+from .mission import MissionState, next_sun_s, should_start
 from .field import PowerField
 from .wire import WireGeometry
 from .errors import ScenarioError
@@ -57,6 +58,8 @@ class Engine:
         self.wire = WireGeometry.from_wire(sc.wire)
         self.motor = mot.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
         self.faults = FaultSchedule.from_scenario(sc)
+        self.mission = MissionState.from_scenario(sc.mission, self.field.end_s)
+        self._sun_table: tuple[np.ndarray, np.ndarray] | None = None
         self._controller_proc = None
         self._motion_proc = None
 
@@ -228,7 +231,10 @@ class Engine:
                 result = yield self._motion_proc
             elif isinstance(cmd, sts.Wait):
                 if cmd.duration_s > 0:
-                    yield env.timeout(cmd.duration_s)
+                    if self.mission.active:
+                        yield from self._wait_with_mission(env, bus, cmd.duration_s)
+                    else:
+                        yield env.timeout(cmd.duration_s)
                 result = None
             else:  # pragma: no cover - a policy bug, not user input
                 raise TypeError(f"unknown command {cmd!r}")
@@ -237,6 +243,108 @@ class Engine:
         while not bus.alive:
             yield env.timeout(sc.policy.check_period_s)
             bus.advance(env.now)
+
+    # ---- the mission (raccoonsim.mission) ------------------------------------------------
+    def _wait_with_mission(self, env: simpy.Environment, bus: PowerBus, duration_s: float):
+        """The policy's wait, with the mission's due tasks taken in it."""
+        t_end = env.now + duration_s
+        while True:
+            nxt = self.mission.next_time()
+            if nxt >= t_end - 1e-9:
+                if t_end > env.now:
+                    yield env.timeout(t_end - env.now)
+                return
+            if nxt > env.now:
+                yield env.timeout(nxt - env.now)
+            bus.advance(env.now)
+            if not bus.alive:
+                if t_end > env.now:
+                    yield env.timeout(t_end - env.now)
+                return
+            task = self.mission.pop(env.now)
+            if task is not None:
+                yield from self._task(env, bus, task)
+
+    def _task_energy_j(self, bus: PowerBus, task) -> tuple[float, float]:
+        """(predicted battery-side energy of the task, its duration) from the robot's position."""
+        m = self.sc.mission
+        from . import converters as conv
+
+        def payload_j(power_w: float, dur_s: float) -> float:
+            lo = bus.logic_w
+            return (conv.drawn_w(lo + power_w, bus.buck, True) - conv.drawn_w(lo, bus.buck, True)) * dur_s
+
+        if task.kind == "uplink":
+            dur = m.radio_energy_j / m.radio_power_w
+            return payload_j(m.radio_power_w, dur), dur
+        x0, xs = bus.position_m, m.stations[task.station].position_m
+        e, dur = payload_j(m.sample_power_w, m.sample_duration_s), m.sample_duration_s
+        for a, b in ((x0, xs), (xs, x0)):
+            if abs(b - a) > 1e-9:
+                ms = mot.move_profile(a, b, self.wire, self.motor)
+                e += float(conv.drawn_w(float(ms.mean_power_w), bus.boost, True)) * float(ms.duration_s)
+                dur += float(ms.duration_s)
+        return e, dur
+
+    def _next_sun_s(self, t_s: float) -> float:
+        if self._sun_table is None:
+            from . import solar
+
+            site = self.sc.site
+            t = np.arange(0.0, self.field.end_s + 2 * 86400.0, 600.0)
+            times = pd.DatetimeIndex(self.field.start + pd.to_timedelta(t, unit="s"))
+            el = solar.solar_position(times, site.latitude_deg, site.longitude_deg, site.altitude_m)
+            self._sun_table = (t, el["apparent_elevation"].to_numpy(dtype=float))
+        return next_sun_s(*self._sun_table, t_s, self.sc.mission.sun_elevation_deg)
+
+    def _task(self, env: simpy.Environment, bus: PowerBus, task):
+        m = self.sc.mission
+        name = "uplink" if task.kind == "uplink" else "sample"
+        what = "uplink" if task.kind == "uplink" else f"station {task.station}"
+        if self.mission.announce(task):
+            bus.events.append(event_row(env.now, f"{name}_due", bus, detail=what))
+        if m.arbitration == "energy_aware":
+            bus.sync()  # the pack's state now, not the deferred integration's
+            task_j, dur = self._task_energy_j(bus, task)
+            after = env.now + dur
+            need_j = 0.0
+            t_sun = self._next_sun_s(after)
+            if t_sun > after:
+                from . import converters as conv
+
+                need_j = float(conv.drawn_w(bus.logic_w, bus.buck, True)) * min(t_sun - after, 3 * 86400.0)
+            stored = bat.stored_energy_j(bus.bstate, bus.bp, include_rc=False)
+            reserve = 3600.0 * bat.stored_energy_wh(m.reserve_soc, bus.bp, bus.bstate.capacity_ah)
+            margin_wh = (stored - task_j - need_j - reserve) / 3600.0
+            if not should_start(stored, task_j, need_j, reserve):
+                self.mission.defer(task, env.now)
+                bus.events.append(event_row(env.now, f"{name}_deferred", bus, detail=(
+                    f"{what}: reserve; stored {stored / 3600:.3f} Wh, task {task_j / 3600:.3f} Wh, need until "
+                    f"sun {need_j / 3600:.3f} Wh, reserve {reserve / 3600:.3f} Wh, margin {margin_wh:.3f} Wh")))
+                return
+        bus.events.append(event_row(env.now, f"{name}_started", bus, detail=what))
+        if task.kind == "uplink":
+            bus.advance(env.now)
+            bus.set_payload(m.radio_power_w)
+            yield env.timeout(m.radio_energy_j / m.radio_power_w)
+            bus.advance(env.now)
+            bus.set_payload(0.0)
+        else:
+            back = bus.position_m
+            self._motion_proc = env.process(self._motion(env, bus, m.stations[task.station].position_m))
+            yield self._motion_proc
+            bus.advance(env.now)
+            bus.set_payload(m.sample_power_w)
+            yield env.timeout(m.sample_duration_s)
+            bus.advance(env.now)
+            bus.set_payload(0.0)
+            self._motion_proc = env.process(self._motion(env, bus, back))
+            yield self._motion_proc
+        if bus.alive:
+            self.mission.finish(task, env.now)
+            bus.events.append(event_row(env.now, f"{name}_done", bus, detail=what))
+        else:  # browned out during the task: not done, due again
+            bus.events.append(event_row(env.now, f"{name}_failed", bus, detail=f"{what}: brownout"))
 
     def _world(self, env: simpy.Environment, bus: PowerBus):
         """The oracle's read-only view: the clock, the day's true field, the harvest and the move costs."""
@@ -314,6 +422,8 @@ class Engine:
             "equivalent_full_cycles": bat.equivalent_full_cycles(bus.bstate, bus.bp),
             "brownout_s": bus.brownout_s,
             "distance_m": bus.distance_m,
+            "payload_wh": led.payload_j * wh,
+            **self.mission.summary(bus.t_s),
             "moving_s": bus.moving_s,
             "energy_positive": energy_positive,
         }

@@ -154,6 +154,10 @@ def _list_item_model(name: str, item: dict[str, Any]) -> type[BaseModel] | None:
 
     if name == "faults":
         return FAULT_KINDS.get(item.get("kind"))
+    if name == "stations":
+        from .scenario import Station
+
+        return Station
     return None
 
 

@@ -55,6 +55,7 @@ EVENT_COLUMNS: list[tuple[str, pa.DataType]] = [
     ("x_best_m", pa.float64()),
     ("step_m", pa.float64()),
     ("inertia", pa.float64()),
+    ("detail", pa.string()),
 ]
 
 

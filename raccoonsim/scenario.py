@@ -552,6 +552,41 @@ class Loads(_Section):
                         "Average power of the logic at the 5 V rail, drawn whenever the robot is alive.", ge=0, le=100)
 
 
+class Station(_Section):
+    """A place on the wire to sample at least every ``interval_s``."""
+
+    position_m: float = _f(10.0, "m", "-", "Where the station is, along the wire from anchor A.", ge=0)
+    interval_s: float = _f(7200.0, "s", "-", "Longest time the station may go unsampled.", ge=60, le=30 * 86400)
+
+
+class Mission(_Section):
+    """Monitoring: sampling stations, the payload, the radio, and the energy-aware arbitration."""
+
+    stations: list[Station] = Field(default_factory=list, description="Sampling stations (none: no mission).",
+                                    json_schema_extra={"unit": "-", "source": "-"})
+    sample_duration_s: float = _f(120.0, "s", "assumption: a soil-moisture or camera reading",
+                                  "How long one sample takes at a station.", gt=0, le=86400)
+    sample_power_w: float = _f(0.5, "W", "assumption: a small sensor payload at 5 V",
+                               "Payload power while sampling, at the 5 V rail.", ge=0, le=100)
+    radio_energy_j: float = _f(30.0, "J", "assumption: a LoRa/cellular uplink of a few kB",
+                               "Energy of one uplink at the 5 V rail.", ge=0, le=1e5)
+    radio_power_w: float = _f(1.0, "W", "assumption: a small radio transmitting",
+                              "Radio power during an uplink (duration = energy / power).", gt=0, le=100)
+    uplink_interval_s: float = _f(21600.0, "s", "the issue: an uplink every six hours",
+                                  "Time between uplinks.", ge=60, le=30 * 86400)
+    reserve_soc: float = _f(0.3, "-", "assumption: keep a third of the pack for a night and a dull day",
+                            "SOC the energy-aware arbitration keeps, on top of the need until the next sun.",
+                            ge=0, lt=1)
+    arbitration: Literal["always", "energy_aware"] = _f(
+        "energy_aware", "-", "the issue (Notomista and Egerstedt: persistification by an energy barrier)",
+        "`always`: every task when due. `energy_aware`: start a task only if the stored energy stays above "
+        "`reserve_soc` plus the need until the next expected sun after it; otherwise defer it.")
+    sun_elevation_deg: float = _f(10.0, "deg", "assumption: below it the canopy leaves little to harvest",
+                                  "The next expected sun: the next time the sun rises above this elevation.",
+                                  ge=0, le=60)
+    retry_s: float = _f(1800.0, "s", "assumption", "Wait before looking again at a deferred task.", gt=0, le=86400)
+
+
 class Robot(_Section):
     """The robot's mechanics on the wire."""
 
@@ -729,6 +764,7 @@ class Scenario(_Section):
     loads: Loads = Field(default_factory=Loads)
     robot: Robot = Field(default_factory=Robot)
     policy: Policy = Field(default_factory=Policy)
+    mission: Mission = Field(default_factory=Mission)
     faults: list[Fault] = Field(default_factory=list, description="Faults injected into the simulated robot "
                                 "(see docs/faults.md): each an entry with its `kind` (sections below).",
                                 json_schema_extra={"unit": "-", "source": "-"})
@@ -890,6 +926,10 @@ def _cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     if sc.policy.reinit_step_m > sc.wire.length_m or sc.policy.initial_step_m > sc.wire.length_m:
         key = "policy.initial_step_m" if sc.policy.initial_step_m > sc.wire.length_m else "policy.reinit_step_m"
         bad.append((key, "a search step longer than the wire cannot be taken"))
+    for i, st in enumerate(sc.mission.stations):
+        if st.position_m > sc.wire.length_m:
+            bad.append((f"mission.stations.{i}.position_m", f"must lie on the wire (0 to wire.length_m = "
+                                                            f"{sc.wire.length_m:g})"))
     for i, f in enumerate(sc.faults):
         if f.kind == "battery_fade" and sc.battery.fade_per_full_cycle > 0:
             bad.append((f"faults.{i}.kind", "a battery_fade fault cannot be combined with "

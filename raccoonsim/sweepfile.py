@@ -67,10 +67,18 @@ def key_type(key: str) -> type | None:
     """``int`` or ``float`` for a numeric scenario key (``float | None`` counts), else None."""
     model: type[BaseModel] | None = Scenario
     parts = key.split(".")
-    for part in parts[:-1]:
+    for i, part in enumerate(parts[:-1]):
+        if part.isdigit() and i > 0:  # an entry of a list section (mission.stations.0.interval_s)
+            from .scenario import Station
+
+            model = Station if parts[i - 1] == "stations" else None
+            continue
         if model is None or part not in model.model_fields:
             return None
-        model = _field_model(model, part)
+        inner = _field_model(model, part)
+        if inner is None and parts[i + 1].isdigit():
+            inner = model  # a list of sections: resolved at the index
+        model = inner
     if model is None or parts[-1] not in model.model_fields:
         return None
     ann = model.model_fields[parts[-1]].annotation

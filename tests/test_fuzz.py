@@ -47,8 +47,12 @@ SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
 
 
 def _paths(model=Scenario, prefix=""):
+    from typing import get_origin
+
     for name in model.model_fields:
         sub = _field_model(model, name)
+        if get_origin(model.model_fields[name].annotation) is list:
+            sub = None  # a list of sections (mission.stations): a key, its entries mutated whole
         if sub is None:
             yield prefix + name, False
         else:

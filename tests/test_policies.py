@@ -213,7 +213,7 @@ def test_dp_equals_brute_force(seed, j_per_m):
 
 # ---- raccoonsim compare --------------------------------------------------------------------
 COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "distance_m", "min_soc",
-           "energy_positive", "curtailed_wh"]
+           "energy_positive", "curtailed_wh", "tasks_due", "tasks_done", "task_completion", "max_gap_s"]
 
 
 @pytest.fixture(scope="module")
