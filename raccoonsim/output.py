@@ -86,28 +86,9 @@ def check_timeseries(columns: dict[str, Any]) -> None:
                               f"at {when}; a run never writes NaN or infinity")
 
 
-def clean_events(events: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The day's event rows with "no value" (NaN) as None; non-finite anything else is :class:`OutputError`."""
-    out = []
-    for row in events:
-        row = dict(row)
-        for name, typ in EVENT_COLUMNS:
-            if not pa.types.is_floating(typ):
-                continue
-            v = math.nan if row.get(name) is None else float(row[name])
-            if name in EVENT_OPTIONAL and np.isnan(v):
-                row[name] = None
-            elif not np.isfinite(v):
-                raise OutputError(f"events column {name} is {v} in the {row.get('decision')!r} "
-                                  f"row at t_s = {row.get('t_s')}; a run never writes NaN or infinity")
-        out.append(row)
-    return out
-
-
 def events_table(events: list[dict[str, Any]], schema: pa.Schema, start: Any = None) -> pa.Table:
     """The day's event rows as a table of ``schema``: "no value" (NaN) as null in the optional
-    columns, any other non-finite number :class:`OutputError` (as :func:`clean_events`, by
-    column). ``time`` is computed from ``t_s`` and ``start`` (a tz-aware Timestamp) where the
+    columns, any other non-finite number :class:`OutputError` (checked by column). ``time`` is computed from ``t_s`` and ``start`` (a tz-aware Timestamp) where the
     rows have none."""
     cols: dict[str, Any] = {}
     for name, typ in EVENT_COLUMNS:

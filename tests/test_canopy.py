@@ -26,6 +26,7 @@ from raccoonsim.cli import main
 from raccoonsim.errors import ScenarioError
 from raccoonsim.loading import load_scenario, scenario_from_dict
 from raccoonsim.scenario import Canopy, Scenario, Wire
+from _util import one_line_error
 
 
 def _raster(top, base, *, x0=0.0, y0=0.0, cell=1.0, lad=1.0, g=0.5, lad_grid=None, opaque=None):
@@ -39,16 +40,6 @@ def _slab(z1, z2, half_width_m, cell_m, lad=1.0, g=0.5, lad_grid=None):
     n = round(2 * half_width_m / cell_m)
     return _raster(np.full((n, n), z2), np.full((n, n), z1), x0=-half_width_m, y0=-half_width_m, cell=cell_m,
                    lad=lad, g=g, lad_grid=lad_grid)
-
-
-def _one_line_error(err: str, *needles: str) -> str:
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("error: ")
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    return lines[0]
 
 
 # =====================================================================================
@@ -520,7 +511,7 @@ def _run_cli_expect_2(tmp_path, capsys, data, *needles):
     p = _write_scenario(tmp_path, data)
     out = tmp_path / "out"
     assert main(["run", str(p), "--out", str(out), "-q", "--no-plot"]) == 2
-    line = _one_line_error(capsys.readouterr().err, *needles)
+    line = one_line_error(capsys.readouterr().err, *needles)
     assert not out.exists() and not (tmp_path / "out.partial").exists()
     return line
 

@@ -12,17 +12,9 @@ import pandas as pd
 import pytest
 
 from raccoonsim.cli import main
+from _util import one_line_error
 
 DEFAULT = "scenarios/crystal-cove-28d.yaml"
-
-
-def _one_line_error(err: str, *needles: str) -> None:
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("error: ")
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
 
 
 def test_run_writes_outputs(tmp_path, capsys):
@@ -72,7 +64,7 @@ def test_validate(capsys, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("battery:\n  capacity_ah: 0\n")
     assert main(["validate", DEFAULT, str(bad)]) == 2
-    _one_line_error(capsys.readouterr().err, str(bad), "battery.capacity_ah")
+    one_line_error(capsys.readouterr().err, str(bad), "battery.capacity_ah")
 
 
 BAD_FILES = {
@@ -111,7 +103,7 @@ def test_bad_input_is_one_line_exit_2_and_no_output(case, command, tmp_path, cap
     out = tmp_path / "out"
     argv = [command, str(path)] + (["--out", str(out)] if command == "run" else [])
     assert main(argv) == 2
-    _one_line_error(capsys.readouterr().err, str(path), needle)
+    one_line_error(capsys.readouterr().err, str(path), needle)
     assert not out.exists() and not (tmp_path / "out.partial").exists()
 
 
@@ -130,7 +122,7 @@ def test_bad_input_is_one_line_exit_2_and_no_output(case, command, tmp_path, cap
 def test_bad_set_is_one_line_exit_2(setting, needle, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", DEFAULT, "--out", str(out), "--set", setting]) == 2
-    _one_line_error(capsys.readouterr().err, needle)
+    one_line_error(capsys.readouterr().err, needle)
     assert not out.exists()
 
 
@@ -149,17 +141,17 @@ def test_a_huge_value_is_quoted_in_a_few_dozen_characters(value, tmp_path, capsy
     path.write_text(f"battery:\n  capacity_ah: {value}\n")
     assert main(["validate", str(path)]) == 2
     line = capsys.readouterr().err.strip()
-    _one_line_error(line, str(path), "battery.capacity_ah: Input should be a valid number (got [")
+    one_line_error(line, str(path), "battery.capacity_ah: Input should be a valid number (got [")
     assert len(line) < 300 and "..." in line
     assert main(["validate", DEFAULT, "--set", f"battery.capacity_ah={value}"]) == 2
     line = capsys.readouterr().err.strip()
-    _one_line_error(line, "(from --set): battery.capacity_ah: Input should be a valid number (got [")
+    one_line_error(line, "(from --set): battery.capacity_ah: Input should be a valid number (got [")
     assert len(line) < 300
 
 
 def test_a_set_value_nested_too_deep_is_one_line(capsys):
     assert main(["validate", DEFAULT, "--set", "battery.capacity_ah=" + "[" * 5000 + "]" * 5000]) == 2
-    _one_line_error(capsys.readouterr().err, "--set: battery.capacity_ah: value is not valid YAML at line 1",
+    one_line_error(capsys.readouterr().err, "--set: battery.capacity_ah: value is not valid YAML at line 1",
                     "nested deeper than")
 
 
@@ -168,7 +160,7 @@ def test_an_input_file_error_names_the_scenario_and_the_file(tmp_path, capsys):
     bad = tmp_path / "site.yaml"
     bad.write_text("weather: {model: file, path: wx/missing.csv}\n")
     assert main(["validate", DEFAULT, str(bad)]) == 2
-    _one_line_error(capsys.readouterr().err, f"{bad}: weather.path: no such weather file",
+    one_line_error(capsys.readouterr().err, f"{bad}: weather.path: no such weather file",
                     str(tmp_path / "wx" / "missing.csv"))
 
 
@@ -187,24 +179,24 @@ def test_run_replaces_an_earlier_run_but_never_foreign_files(tmp_path, capsys):
     (mine / "field-notes.txt").write_text("do not delete")
     capsys.readouterr()
     assert main(["run", DEFAULT, "--out", str(mine), "--days", "1", "-q"]) == 2
-    _one_line_error(capsys.readouterr().err, str(mine), "field-notes.txt")
+    one_line_error(capsys.readouterr().err, str(mine), "field-notes.txt")
     assert (mine / "field-notes.txt").read_text() == "do not delete"
     assert not (tmp_path / "mine.partial").exists()
 
 
 def test_days_errors_blame_the_flag(tmp_path, capsys):
     assert main(["run", DEFAULT, "--days", "0.0001", "--out", str(tmp_path / "o")]) == 2
-    _one_line_error(capsys.readouterr().err, "(from --days)", "simulation.duration_days")
+    one_line_error(capsys.readouterr().err, "(from --days)", "simulation.duration_days")
     assert not (tmp_path / "o").exists()
 
 
 def test_missing_file_and_usage_errors(tmp_path, capsys):
     assert main(["run", str(tmp_path / "nope.yaml")]) == 2
-    _one_line_error(capsys.readouterr().err, "nope.yaml", "no such file")
+    one_line_error(capsys.readouterr().err, "nope.yaml", "no such file")
     assert main(["run", DEFAULT, "--bogus"]) == 2
-    _one_line_error(capsys.readouterr().err, "--bogus")
+    one_line_error(capsys.readouterr().err, "--bogus")
     assert main(["run"]) == 2
-    _one_line_error(capsys.readouterr().err)
+    one_line_error(capsys.readouterr().err)
 
 
 def test_console_script_end_to_end(tmp_path):
@@ -218,7 +210,7 @@ def test_console_script_end_to_end(tmp_path):
     bad = subprocess.run(cmd + ["run", DEFAULT, "--set", "battery.v_min=9", "--out", str(tmp_path / "b")],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2
-    _one_line_error(bad.stderr, "battery.v_min")
+    one_line_error(bad.stderr, "battery.v_min")
     assert not (tmp_path / "b").exists()
 
 
@@ -337,9 +329,9 @@ def test_plot_control_draws_a_move_of_a_run(tmp_path, capsys):
     assert (run / "control-move-1.png").is_file()
     capsys.readouterr()
     assert main(["plot", "control", str(run), "--move", "100000"]) == 2
-    _one_line_error(capsys.readouterr().err, "--move", "moves")
+    one_line_error(capsys.readouterr().err, "--move", "moves")
     assert main(["plot", "control", str(tmp_path)]) == 2
-    _one_line_error(capsys.readouterr().err, "not a run directory")
+    one_line_error(capsys.readouterr().err, "not a run directory")
 
 
 # ---- impossible physics: one line, exit 2, before the run starts --------------------------------
@@ -390,7 +382,7 @@ def test_impossible_physics_is_one_line_before_the_run_starts(case, tmp_path, ca
     for s in sets:
         argv += ["--set", s]
     assert main(argv) == 2
-    _one_line_error(capsys.readouterr().err, f"{scenario} (from --set): ", needle)
+    one_line_error(capsys.readouterr().err, f"{scenario} (from --set): ", needle)
     assert not out.exists() and not (tmp_path / "out.partial").exists()
 
 
@@ -398,7 +390,7 @@ def test_impossible_physics_in_the_file_blames_the_file(tmp_path, capsys):
     path = tmp_path / "pack.yaml"
     path.write_text("battery:\n  v_max: 8.2\n  v_min: 9\n")
     assert main(["validate", str(path)]) == 2
-    _one_line_error(capsys.readouterr().err, f"{path}: battery.v_min: must be below battery.v_max")
+    one_line_error(capsys.readouterr().err, f"{path}: battery.v_min: must be below battery.v_max")
 
 
 # ---- a failed run: one line, exit 3, no DIR/ and no DIR.partial/ --------------------------------
@@ -428,7 +420,7 @@ def test_a_nan_reaching_the_writer_fails_the_run_and_leaves_no_output(tmp_path, 
     out = tmp_path / "out"
     assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q", "--no-plot"]) == 3
     # t_s = 1 day + 720 min = 129600 s
-    _one_line_error(capsys.readouterr().err, DEFAULT, "internal error: OutputError: timeseries column pv_power_w is nan",
+    one_line_error(capsys.readouterr().err, DEFAULT, "internal error: OutputError: timeseries column pv_power_w is nan",
                     "t_s = 129600")
     assert calls["n"] == 2  # day 1 was written, the run stopped at day 2
     assert not out.exists() and not (tmp_path / "out.partial").exists()
@@ -442,7 +434,7 @@ def test_a_run_that_raises_mid_run_leaves_a_clear_message_and_no_output(tmp_path
     out = tmp_path / "out"
     assert main(["run", DEFAULT, "--days", "3", "--out", str(out), "-q"]) == 3
     err = capsys.readouterr().err
-    _one_line_error(err, f"{DEFAULT}: the run failed, no output written: internal error: RuntimeError: "
+    one_line_error(err, f"{DEFAULT}: the run failed, no output written: internal error: RuntimeError: "
                          "simulated failure on day 2", "RACCOONSIM_DEBUG=1")
     assert not out.exists() and not (tmp_path / "out.partial").exists()
     # an earlier run's DIR/ is not replaced by a failed one

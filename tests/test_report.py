@@ -20,21 +20,13 @@ import pytest
 import yaml
 
 from raccoonsim.cli import main
+from _util import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
 START = "2025-06-01T12:00"  # a day from noon: the run spans two local days
 SECTIONS = ("soc-voltage", "daily-energy", "position-field", "sts-convergence", "summary")
 IMG = re.compile(r'<img[^>]*src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
-
-
-def _one_line_error(err: str, *needles: str) -> None:
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("error: ")
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +162,7 @@ def test_without_the_field_the_position_is_drawn_over_time(run_dir, tmp_path):
 def test_a_missing_run_dir_is_one_line_exit_2(tmp_path, capsys):
     missing = tmp_path / "nope"
     assert main(["report", str(missing)]) == 2
-    _one_line_error(capsys.readouterr().err, str(missing))
+    one_line_error(capsys.readouterr().err, str(missing))
     assert not missing.exists()
 
 
@@ -181,7 +173,7 @@ def test_a_missing_output_file_is_one_line_exit_2(name, run_dir, tmp_path, capsy
     (partial / "report.html").unlink(missing_ok=True)
     (partial / name).unlink()
     assert main(["report", str(partial)]) == 2
-    _one_line_error(capsys.readouterr().err, name)
+    one_line_error(capsys.readouterr().err, name)
     assert not (partial / "report.html").exists()
 
 
@@ -191,7 +183,7 @@ def test_a_missing_summary_through_the_console_script(run_dir, tmp_path):
     (partial / "summary.json").unlink()
     proc = _cli_subprocess("report", str(partial))
     assert proc.returncode == 2
-    _one_line_error(proc.stderr, "summary.json")
+    one_line_error(proc.stderr, "summary.json")
     assert proc.stdout == ""
 
 
