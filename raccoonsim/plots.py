@@ -18,12 +18,26 @@ import pandas as pd
 from .field import DayField
 
 
+def draw_field_track(fig, ax, field_day: DayField, ts: pd.DataFrame) -> np.ndarray:
+    """The day's power field as a log-scaled heatmap with the robot's track over it, on ``ax``;
+    returns the local hours of the day's steps (for the caller's axis limits)."""
+    from matplotlib.colors import LogNorm
+
+    hours = (field_day.times - field_day.times[0].normalize()).total_seconds().to_numpy() / 3600.0
+    pv = np.maximum(field_day.pv_mpp_w, 1e-3)
+    mesh = ax.pcolormesh(hours, field_day.positions_m, pv.T, shading="auto", cmap="magma",
+                         norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
+    fig.colorbar(mesh, ax=ax, label="available MPP power [W]")
+    rows = ts.iloc[: field_day.n_steps]
+    ax.plot(hours[: len(rows)], rows["position_m"].to_numpy(), color="cyan", lw=1.2, label="robot")
+    return hours
+
+
 def overview_png(out_dir: Path, field_day: DayField | None, path: Path | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import LogNorm
 
     out_dir = Path(out_dir)
     path = path or out_dir / "overview.png"
@@ -34,13 +48,7 @@ def overview_png(out_dir: Path, field_day: DayField | None, path: Path | None = 
 
     ax = axes[0]
     if field_day is not None and field_day.n_steps > 0:
-        hours = (field_day.times - field_day.times[0].normalize()).total_seconds().to_numpy() / 3600.0
-        pv = np.maximum(field_day.pv_mpp_w, 1e-3)
-        mesh = ax.pcolormesh(hours, field_day.positions_m, pv.T, shading="auto", cmap="magma",
-                             norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
-        fig.colorbar(mesh, ax=ax, label="available MPP power [W]")
-        day_rows = ts.iloc[: field_day.n_steps]
-        ax.plot(hours[: len(day_rows)], day_rows["position_m"].to_numpy(), color="cyan", lw=1.2, label="robot")
+        draw_field_track(fig, ax, field_day, ts)
         ax.set_xlim(4, 21)
         ax.legend(loc="upper right")
     ax.set_xlabel(f"local time on day 1 [h] ({tz})")

@@ -188,13 +188,9 @@ def position_field_figure(ts: pd.DataFrame, field_day=None):
 
     fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
     if field_day is not None and field_day.n_steps > 0:
-        hours = (field_day.times - field_day.times[0].normalize()).total_seconds().to_numpy() / 3600.0
-        pv = np.maximum(field_day.pv_mpp_w, 1e-3)
-        mesh = ax.pcolormesh(hours, field_day.positions_m, pv.T, shading="auto", cmap="magma",
-                             norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
-        fig.colorbar(mesh, ax=ax, label="available MPP power [W]")
-        rows = ts.iloc[: field_day.n_steps]
-        ax.plot(hours[: len(rows)], rows["position_m"].to_numpy(), color="cyan", lw=1.2, label="robot")
+        from .plots import draw_field_track
+
+        hours = draw_field_track(fig, ax, field_day, ts)
         up = np.flatnonzero(field_day.sun_elevation_deg > 0)
         if up.size:
             ax.set_xlim(hours[up[0]] - 0.5, hours[up[-1]] + 0.5)
