@@ -26,11 +26,12 @@ import pandas as pd
 import simpy
 
 from . import battery as bat
+from . import converters as conv
 from . import motor as mot
 from . import sts
 from .bus import PowerBus, event_row
 from .faults import FaultSchedule
-from .mission import MissionState, next_sun_s, should_start
+from .mission import MissionState, need_until_sun_j, next_sun_s, should_start, task_energy_j
 from .field import PowerField
 from .wire import WireGeometry
 from .errors import ScenarioError
@@ -265,26 +266,10 @@ class Engine:
             if task is not None:
                 yield from self._task(env, bus, task)
 
-    def _task_energy_j(self, bus: PowerBus, task) -> tuple[float, float]:
-        """(predicted battery-side energy of the task, its duration) from the robot's position."""
-        m = self.sc.mission
-        from . import converters as conv
-
-        def payload_j(power_w: float, dur_s: float) -> float:
-            lo = bus.logic_w
-            return (conv.drawn_w(lo + power_w, bus.buck, True) - conv.drawn_w(lo, bus.buck, True)) * dur_s
-
-        if task.kind == "uplink":
-            dur = m.radio_energy_j / m.radio_power_w
-            return payload_j(m.radio_power_w, dur), dur
-        x0, xs = bus.position_m, m.stations[task.station].position_m
-        e, dur = payload_j(m.sample_power_w, m.sample_duration_s), m.sample_duration_s
-        for a, b in ((x0, xs), (xs, x0)):
-            if abs(b - a) > 1e-9:
-                ms = mot.move_profile(a, b, self.wire, self.motor)
-                e += float(conv.drawn_w(float(ms.mean_power_w), bus.boost, True)) * float(ms.duration_s)
-                dur += float(ms.duration_s)
-        return e, dur
+    def _move_cost(self, bus: PowerBus, x0_m: float, x1_m: float) -> tuple[float, float]:
+        """A move's duration [s] and battery-side energy [J]: motor.py's profile through the boost."""
+        ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
+        return float(ms.duration_s), float(conv.drawn_w(ms.mean_power_w, bus.boost)) * float(ms.duration_s)
 
     def _next_sun_s(self, t_s: float) -> float:
         if self._sun_table is None:
@@ -305,14 +290,13 @@ class Engine:
             bus.events.append(event_row(env.now, f"{name}_due", bus, detail=what))
         if m.arbitration == "energy_aware":
             bus.sync()  # the pack's state now, not the deferred integration's
-            task_j, dur = self._task_energy_j(bus, task)
+            lo = bus.logic_w
+            task_j, dur = task_energy_j(
+                task.kind, m.stations[task.station].position_m if task.kind == "sample" else None, bus.position_m, m,
+                lambda a, b: self._move_cost(bus, a, b),
+                lambda w: float(conv.drawn_w(lo + w, bus.buck) - conv.drawn_w(lo, bus.buck)))
             after = env.now + dur
-            need_j = 0.0
-            t_sun = self._next_sun_s(after)
-            if t_sun > after:
-                from . import converters as conv
-
-                need_j = float(conv.drawn_w(bus.logic_w, bus.buck, True)) * min(t_sun - after, 3 * 86400.0)
+            need_j = need_until_sun_j(float(conv.drawn_w(lo, bus.buck)), after, self._next_sun_s(after))
             stored = bat.stored_energy_j(bus.bstate, bus.bp, include_rc=False)
             reserve = 3600.0 * bat.stored_energy_wh(m.reserve_soc, bus.bp, bus.bstate.capacity_ah)
             margin_wh = (stored - task_j - need_j - reserve) / 3600.0
@@ -348,7 +332,6 @@ class Engine:
 
     def _world(self, env: simpy.Environment, bus: PowerBus):
         """The oracle's read-only view: the clock, the day's true field, the harvest and the move costs."""
-        from . import converters as conv
         from . import mppt as mppt_mod
         from .policies import World
 
@@ -356,11 +339,8 @@ class Engine:
             bus._row_field(min(int(t_s // bus.step_s), bus.n_total - 1))  # loads the day if not yet
             return bus._day
 
-        def move_cost(x0_m: float, x1_m: float) -> tuple[float, float]:
-            ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
-            return float(ms.duration_s), float(conv.drawn_w(ms.mean_power_w, bus.boost)) * float(ms.duration_s)
-
-        return World(lambda: float(env.now), day_field, lambda a: mppt_mod.tracked_power_at_w(a, bus.mp), move_cost)
+        return World(lambda: float(env.now), day_field, lambda a: mppt_mod.tracked_power_at_w(a, bus.mp),
+                     lambda a, b: self._move_cost(bus, a, b))
 
     def _clock(self, env: simpy.Environment):
         """The clock and the computed sun, as a robot that knows its site would have them."""

@@ -25,10 +25,38 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from .scenario import Mission
+
+
+def task_energy_j(kind: str, station_m: float | None, x0_m: float, m: Mission,
+                  move_cost: Callable[[float, float], tuple[float, float]],
+                  payload_draw_w: Callable[[float], float]) -> tuple[float, float]:
+    """(E_task [J], duration [s]) of a task from the robot's position ``x0_m``.
+
+    A sample: the move there and back (``move_cost(a, b)`` gives its duration and battery-side
+    energy), plus the payload's extra battery-side draw ``payload_draw_w(sample_power_w)`` over
+    ``sample_duration_s``. An uplink: the radio's extra draw over radio_energy_j / radio_power_w.
+    """
+    if kind == "uplink":
+        dur = m.radio_energy_j / m.radio_power_w
+        return payload_draw_w(m.radio_power_w) * dur, dur
+    e, dur = payload_draw_w(m.sample_power_w) * m.sample_duration_s, m.sample_duration_s
+    for a, b in ((x0_m, station_m), (station_m, x0_m)):
+        if abs(b - a) > 1e-9:
+            d, ej = move_cost(a, b)
+            e += ej
+            dur += d
+    return e, dur
+
+
+def need_until_sun_j(logic_draw_w: float, after_s: float, sun_s: float, horizon_s: float = 3 * 86400.0) -> float:
+    """The logic's battery-side energy from ``after_s`` until the next expected sun ``sun_s``
+    (none if the sun is up; at most ``horizon_s`` of it: no sun in sight is not an infinite need)."""
+    return logic_draw_w * min(max(sun_s - after_s, 0.0), horizon_s)
 
 
 def should_start(stored_j: float, task_j: float, need_j: float, reserve_j: float) -> bool:

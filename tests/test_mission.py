@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 import raccoonsim
-from raccoonsim.mission import next_sun_s, should_start
+from raccoonsim.mission import need_until_sun_j, next_sun_s, should_start, task_energy_j
 
 ROOT = Path(__file__).resolve().parents[1]
 MON = str(ROOT / "scenarios" / "crystal-cove-monitoring.yaml")
@@ -23,6 +23,24 @@ def test_the_barrier_by_hand():
     assert should_start(10 * 3600, 1 * 3600, 3 * 3600, 5 * 3600)
     assert should_start(9 * 3600, 1 * 3600, 3 * 3600, 5 * 3600)  # exactly at the reserve
     assert not should_start(8.99 * 3600, 1 * 3600, 3 * 3600, 5 * 3600)
+
+
+def test_a_tasks_predicted_energy_by_hand():
+    from raccoonsim.scenario import Mission
+
+    m = Mission(sample_duration_s=100, sample_power_w=0.5, radio_energy_j=30, radio_power_w=1.5)
+    # a move costs 10 s and 2 J per metre; the converter draws 1.25 W per W of payload
+    move = lambda a, b: (10 * abs(b - a), 2 * abs(b - a))  # noqa: E731
+    extra = lambda w: 1.25 * w  # noqa: E731
+    # 4 m there and back: 80 s, 16 J; sampling: 100 s at 0.625 W = 62.5 J
+    assert task_energy_j("sample", 14.0, 10.0, m, move, extra) == pytest.approx((78.5, 180.0))
+    assert task_energy_j("sample", 10.0, 10.0, m, move, extra) == pytest.approx((62.5, 100.0))  # already there
+    # the radio: 30 J / 1.5 W = 20 s at 1.875 W = 37.5 J
+    assert task_energy_j("uplink", None, 3.0, m, move, extra) == pytest.approx((37.5, 20.0))
+    # the need: 0.2 W for the 5 h until the sun; none with the sun up; capped at the horizon
+    assert need_until_sun_j(0.2, 3600.0, 3600.0 + 5 * 3600) == pytest.approx(3600.0)
+    assert need_until_sun_j(0.2, 3600.0, 1800.0) == 0.0
+    assert need_until_sun_j(0.2, 0.0, float("inf"), horizon_s=100.0) == pytest.approx(20.0)
 
 
 def test_next_sun_is_the_first_time_above_the_threshold():
