@@ -166,6 +166,7 @@ class PowerBus:
         self._fast_e_j = 0.0  # worst-case battery-side energy drawn since _fast_t0 (no sun)
         self._fast_soc_room = 0.0  # SOC the pack may lose before a refused load is possible
         self._fast_q_j = 1.0  # [A s * V] charge-to-energy factor of the bound
+        self._fast_sd_per_s = 0.0  # self-discharge [SOC/s] in the bound
         self._fast_p_cap = self._draw_w(self.logic_w, 0.0)  # largest draw the bound allows
         self._fast_retry_s = -math.inf
         self.deferred_rows = 0  # grid rows integrated deferred (for the benchmarks)

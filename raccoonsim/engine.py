@@ -185,10 +185,8 @@ class Engine:
     def _fault_marks(self, env: simpy.Environment, bus: PowerBus):
         """An event row where each windowed fault starts and ends."""
         marks = []
-        for f in self.sc.faults:
-            if hasattr(f, "duration_h"):
-                t0 = f.start_day * 86400.0
-                marks += [(t0, f"{f.kind}_start"), (t0 + f.duration_h * 3600.0, f"{f.kind}_end")]
+        for kind, w in self.faults.windows:
+            marks += [(w.t0_s, f"{kind}_start"), (w.t1_s, f"{kind}_end")]
         for t, name in sorted(marks):
             if t >= bus.end_s:
                 break

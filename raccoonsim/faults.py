@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .scenario import Scenario
 
 DAY_S = 86400.0
@@ -48,6 +50,7 @@ class FaultSchedule:
     gusts: list[tuple[Window, float, float]] = field(default_factory=list)  # window, period, length
     fades: list[tuple[float, float]] = field(default_factory=list)  # (start, fraction)
     resets: list[float] = field(default_factory=list)
+    windows: list[tuple[str, Window]] = field(default_factory=list)  # every windowed fault, by kind
     end_s: float = math.inf
 
     @classmethod
@@ -56,6 +59,8 @@ class FaultSchedule:
         for f in sc.faults:
             t0 = f.start_day * DAY_S
             w = Window(t0, t0 + f.duration_h * 3600.0) if hasattr(f, "duration_h") else None
+            if w is not None:
+                out.windows.append((f.kind, w))
             if f.kind == "sensor_dropout":
                 out.dropouts.append((w, f.mode))
             elif f.kind == "motor_stall":
@@ -125,8 +130,6 @@ class FaultSchedule:
     # -- sky --
     def overcast_index(self, t_s):
         """Forced clear-sky index at times ``t_s`` (an array; NaN where none is forced)."""
-        import numpy as np
-
         t = np.asarray(t_s, dtype=float)
         out = np.full(t.shape, np.nan)
         for w, k in self.overcast:
