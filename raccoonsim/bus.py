@@ -708,11 +708,8 @@ class PowerBus:
         eta_ch = self.mp.charger_efficiency
         lim = path.limited
         if lim.any():  # the pack refused part of the charge: the MPPT backs off (as _advance_steps)
-            new_panel = np.maximum(0.0, mppt_mod.panel_for_battery_side_w(path.power_w[lim] + draw[lim], eta_ch))
-            ok = (new_panel > 0) & (v_panel[lim] > 0)
-            scale = new_panel / np.maximum(charge[lim] / eta_ch, 1e-300)
-            new_shunt = np.where(ok, shunt[lim] * scale * scale, 0.0)
-            new_panel = np.where(ok, new_panel + new_shunt, new_panel)
+            new_panel, new_shunt = _back_off(path.power_w[lim], draw[lim], charge[lim], shunt[lim], v_panel[lim],
+                                             eta_ch)
             self.ledger.curtailed_j += float(((panel[lim] - new_panel) * dt[lim]).sum())
             panel = panel.copy()
             shunt = shunt.copy()
@@ -872,15 +869,8 @@ class PowerBus:
             logic_out, motor_out = lo, mo
             load_in = self._draw_w(lo, mo)
             if res.limited:  # the pack refuses part of the charge: the MPPT backs off
-                new_charge = res.power_w + load_in
-                new_panel = max(0.0, mppt_mod.panel_for_battery_side_w(new_charge, eta_ch))
-                # the shunt loss scales with the square of the (smaller) current
-                if new_panel > 0 and v_panel > 0:
-                    scale = new_panel / max(charge / eta_ch, 1e-300)
-                    new_shunt = shunt * scale * scale
-                    new_panel = new_panel + new_shunt
-                else:
-                    new_shunt = 0.0
+                new_panel, new_shunt = (float(v) for v in _back_off(res.power_w, load_in, charge, shunt, v_panel,
+                                                                    eta_ch))
                 led.curtailed_j += (panel - new_panel) * dt
                 panel, shunt = new_panel, new_shunt
             self.bstate = res.state
@@ -924,6 +914,17 @@ class PowerBus:
                 self.events.append(event_row(t1, "restart", self))
             if t1 == row_end:
                 self._finish_row(k)
+
+
+def _back_off(accepted_w, load_w, charge_w, shunt_w, v_panel, charger_efficiency: float):
+    """Panel power and shunt loss once the MPPT has backed off to what a full (or CC/CV-limited)
+    pack accepts (floats or arrays): the charger then delivers the accepted power plus the
+    loads, and the shunt's I^2 R scales with the square of the smaller current."""
+    panel = np.maximum(0.0, mppt_mod.panel_for_battery_side_w(np.asarray(accepted_w) + load_w, charger_efficiency))
+    ok = (panel > 0) & (np.asarray(v_panel) > 0)
+    scale = panel / np.maximum(np.asarray(charge_w) / charger_efficiency, 1e-300)
+    shunt = np.where(ok, np.asarray(shunt_w) * scale * scale, 0.0)
+    return np.where(ok, panel + shunt, panel), shunt
 
 
 def event_row(t_s: float, decision: str, bus: PowerBus, d: sts.Decision | None = None,

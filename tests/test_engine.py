@@ -485,3 +485,18 @@ def test_available_power_is_the_linear_interpolation_of_the_field_row():
         got = bus.available_w(k * bus.step_s + 1.0)
         ref = float(np.interp(x, pos, day.pv_mpp_w[k]))
         assert got == pytest.approx(ref, rel=1e-12, abs=1e-15), x
+
+
+def test_the_mppt_backs_off_to_what_a_full_pack_accepts():
+    """A full pack (accepts 0 W) with 0.2 W of loads and a 90 % charger: the panel gives
+    0.2 / 0.9 W, and a shunt that lost 11 mW at 2 W loses (0.2222 / 2)^2 of that."""
+    from raccoonsim.bus import _back_off
+
+    panel, shunt = _back_off(0.0, 0.2, 1.8, 0.011, 5.9, 0.9)
+    scale = (0.2 / 0.9) / 2.0
+    assert float(shunt) == pytest.approx(0.011 * scale ** 2, rel=1e-12)
+    assert float(panel) == pytest.approx(0.2 / 0.9 + 0.011 * scale ** 2, rel=1e-12)
+    # the same elementwise, and no shunt loss where the panel gives no voltage
+    p2, s2 = _back_off(np.array([0.0, 0.5]), np.array([0.2, 0.2]), np.array([1.8, 1.8]),
+                       np.array([0.011, 0.011]), np.array([5.9, 0.0]), 0.9)
+    assert p2[0] == pytest.approx(float(panel)) and s2[1] == 0.0 and p2[1] == pytest.approx(0.7 / 0.9)

@@ -390,3 +390,20 @@ def test_the_rc_recursion_by_numpy_scan_equals_scipy_lfilter(monkeypatch):
     assert without[0] == pytest.approx(0.97 * 0.01 + 0.0012 * i[0], rel=1e-12)
     assert without[1] == pytest.approx(0.97 * without[0] + 0.0012 * i[1], rel=1e-12)
     np.testing.assert_allclose(without, with_scipy, rtol=1e-9, atol=1e-15)
+
+
+def test_the_per_step_factors_equal_the_scalar_ones(p):
+    """stretch._for_dt_array is the elementwise twin of battery._Fast.for_dt: the same numbers."""
+    from raccoonsim.stretch import _for_dt_array
+
+    dts = np.array([1e-4, 0.3, 7.0, 60.0, 3600.0])
+    pairs, b_sum, sd, eta_dt = _for_dt_array(p._fast, dts)
+    for i, dt in enumerate(dts):
+        sp, sb, ssd, seta = p._fast.for_dt(float(dt))
+        assert len(sp) == len(pairs)
+        for a, b in zip(pairs, sp):
+            assert a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
+            for k in (3, 4, 5, 7):
+                assert a[k][i] == pytest.approx(b[k], rel=1e-14, abs=1e-300)
+        assert np.ndim(b_sum) == 0 or b_sum[i] == pytest.approx(sb, rel=1e-14)
+        assert sd[i] == pytest.approx(ssd, rel=1e-14, abs=1e-300) and eta_dt[i] == pytest.approx(seta, rel=1e-14)
