@@ -282,7 +282,7 @@ def compare(
             tm.add_row(r.policy, str(r.tasks_due), str(r.tasks_done), f"{r.task_completion:.1%}",
                        f"{r.max_gap_s / 3600:.1f}")
         _console().print(tm)
-    _console().print("net = harvested - motor - logic (at the loads' rails)")
+    _console().print("net = harvested + curtailed - motor - logic (what the positions offered, less the loads at their rails)")
     _console().print(f"wrote {out_dir}/comparison.parquet, comparison.png")
     return 0
 

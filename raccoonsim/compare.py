@@ -6,15 +6,18 @@ noise), with only ``policy.kind`` changed. Per policy (columns of ``comparison.p
     harvested_wh     tracked panel power integrated over the run (the ledger's harvest;
                      curtailment by a full pack already taken off)
     motor_wh         energy delivered to the motor at its rail
-    net_wh           harvested_wh - motor_wh - logic_wh: what the panel gave minus what
-                     the loads used at their rails (converter, charger, sensor and battery
-                     losses are not subtracted: they are nearly the same for every policy)
+    net_wh           harvested_wh + curtailed_wh - motor_wh - logic_wh: what the panel offered
+                     where the policy put it (whether or not a full pack took it) minus what
+                     the loads used at their rails. Curtailment is added back because it is the
+                     pack's doing, not the policy's: with it taken off, every policy that fills
+                     the pack nets the same and the oracle bounds nothing. Converter, charger,
+                     sensor and battery losses are not subtracted (nearly the same for every
+                     policy). This is what the oracle maximises (docs/policies.md).
     oracle_fraction  net_wh / the oracle's net_wh (NaN if the oracle was not run)
     distance_m       distance travelled
     min_soc          lowest state of charge
     energy_positive  no brownout, no motor stop, SOC and voltage above the floor throughout
-    curtailed_wh     harvest refused by a full pack (not part of the issue's list: without it
-                     an oracle_fraction above 1 cannot be read; see docs/policies.md)
+    curtailed_wh     harvest refused by a full pack (part of net_wh; see above)
     tasks_due, tasks_done, task_completion, max_gap_s
                      the mission's record (docs/mission.md; 0, 0, 1.0, 0 without a mission)
 """
@@ -35,7 +38,8 @@ COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "d
 
 
 def net_wh(summary: dict) -> float:
-    return float(summary["harvested_wh"] - summary["motor_wh"] - summary["logic_wh"])
+    """What the policy's positions offered (curtailment added back) less the loads at their rails."""
+    return float(summary["harvested_wh"] + summary["curtailed_wh"] - summary["motor_wh"] - summary["logic_wh"])
 
 
 def compare(sc: Scenario, policies: list[str], source: str | None = None,
@@ -85,7 +89,7 @@ def comparison_png(df: pd.DataFrame, path: Path, title: str) -> Path:
     w = 0.28
     ax.bar(x - w, df.harvested_wh, w, label="harvested")
     ax.bar(x, df.motor_wh, w, label="motor")
-    ax.bar(x + w, df.net_wh, w, label="net (harvested - motor - logic)")
+    ax.bar(x + w, df.net_wh, w, label="net (harvested + curtailed - motor - logic)")
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xticks(x, df.policy)
     ax.set_ylabel("energy [Wh]")

@@ -16,6 +16,8 @@ settled sees it.
 
 from __future__ import annotations
 
+import math
+
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +50,8 @@ class RunResult:
 
 class Engine:
     """Wires the scenario's components into SimPy processes and runs them."""
+
+    SUN_TABLE_S = 120.0  # spacing of the computed sun's table that shade_map's Clock reads [s]
 
     def __init__(self, sc: Scenario, source: str | None = None):
         self.sc = sc
@@ -269,6 +273,12 @@ class Engine:
         ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
         return float(ms.duration_s), float(conv.drawn_w(ms.mean_power_w, bus.boost)) * float(ms.duration_s)
 
+    def _move_cost_rail(self, x0_m: float, x1_m: float) -> tuple[float, float]:
+        """A move's duration [s] and energy at the motor rail [J] (motor.py's profile): the motor
+        term of ``raccoonsim compare``'s net energy, hence what the oracle and shade_map plan with."""
+        ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
+        return float(ms.duration_s), float(ms.mean_power_w) * float(ms.duration_s)
+
     def _next_sun_s(self, t_s: float) -> float:
         if self._sun_table is None:
             from . import solar
@@ -338,7 +348,7 @@ class Engine:
             return bus._day
 
         return World(lambda: float(env.now), day_field, lambda a: mppt_mod.tracked_power_at_w(a, bus.mp),
-                     lambda a, b: self._move_cost(bus, a, b))
+                     self._move_cost_rail)
 
     def _clock(self, env: simpy.Environment):
         """The clock and the computed sun, as a robot that knows its site would have them."""
@@ -346,13 +356,22 @@ class Engine:
         from .policies import Clock
 
         site, start = self.sc.site, self.sc.start_timestamp()
+        # the sun every SUN_TABLE_S over the run (one call), interpolated linearly: a robot's
+        # firmware would tabulate it too; over 2 min the elevation's curvature is < 0.01 deg
+        t = np.arange(0.0, self.field.end_s + 2 * 86400.0, self.SUN_TABLE_S)
+        sp = solar.solar_position(pd.DatetimeIndex(start + pd.to_timedelta(t, unit="s")),
+                                  site.latitude_deg, site.longitude_deg, site.altitude_m)
+        az = np.unwrap(np.radians(sp["azimuth"].to_numpy(dtype=float)))
+        el = sp["apparent_elevation"].to_numpy(dtype=float)
 
         def sun_deg(t_s: float) -> tuple[float, float]:
-            sp = solar.solar_position(pd.DatetimeIndex([start + pd.Timedelta(seconds=float(t_s))]),
-                                      site.latitude_deg, site.longitude_deg, site.altitude_m)
-            return float(sp["azimuth"].iloc[0]), float(sp["apparent_elevation"].iloc[0])
+            u = min(max(float(t_s) / self.SUN_TABLE_S, 0.0), t.size - 1.000001)
+            i = int(u)
+            f = u - i
+            a = math.degrees(az[i] + (az[i + 1] - az[i]) * f) % 360.0
+            return a, float(el[i] + (el[i + 1] - el[i]) * f)
 
-        return Clock(lambda: float(env.now), sun_deg)
+        return Clock(lambda: float(env.now), sun_deg, self._move_cost_rail)
 
     # ---- summary -----------------------------------------------------------------------
     def _summary(self, bus: PowerBus, wall_s: float, complete: bool) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Policies beyond the paper: a periodic sweep of the wire, and the oracle bound.
+"""Policies beyond the paper: a periodic sweep of the wire, the oracle bound, and shade_map.
 
 Like the paper's STS (:mod:`raccoonsim.sts`) each is a generator of Measure / Move / Wait
 commands that never touches SimPy; they are registered in ``sts.POLICIES``.
@@ -39,7 +39,7 @@ class World:
     now_s        the simulated clock [s since the run's start]
     day_field    the :class:`raccoonsim.field.DayField` of the day holding time ``t_s``
     harvest_w    settled tracked panel power [W] for available MPP power [W] (arrays)
-    move_cost    (x0_m, x1_m) -> (duration_s, battery-side energy_j) of a move
+    move_cost    (x0_m, x1_m) -> (duration_s, energy_j at the motor rail) of a move
     """
 
     now_s: Callable[[], float]
@@ -146,14 +146,12 @@ def plan_day(harvest_w: np.ndarray, step_s: float, dx_m: float, t0_s: float, t_e
     less) nets more, up to that rounding, the midpoint rule above and the MPPT's settling
     after a move (50 ms, ignored).
 
-    What it ignores. The battery: a full pack curtails the harvest (the charger stops), so on
-    a day when any policy fills the pack the "bound" bounds nothing: two policies may both
-    net the capacity's headroom; and a pack near empty may refuse a move (brownout, motor
-    stop), which the plan does not foresee. It also counts the motor's energy at the battery
-    (through the boost converter) but harvest at the panel, as ``net_wh`` of
-    ``raccoonsim compare`` does not (its motor term is at the motor rail): the plan is thus
-    slightly conservative about moving. The logic load is the same wherever the robot sits,
-    so it does not enter the optimisation.
+    What it ignores. The battery: a full pack curtails the harvest (the charger stops), and a
+    pack near empty may refuse a move (brownout, motor stop), which the plan does not foresee;
+    ``raccoonsim compare`` therefore scores the harvest with the curtailment added back, which
+    is what this DP maximises. ``move_cost`` gives the motor's energy at its rail, as
+    ``net_wh`` counts it. The logic load is the same wherever the robot sits, so it does not
+    enter the optimisation.
     """
     grid = np.asarray(grid_m, dtype=float)
     P = np.unique(np.concatenate([grid, [float(x0_m)]]))
@@ -184,23 +182,25 @@ def plan_day(harvest_w: np.ndarray, step_s: float, dx_m: float, t0_s: float, t_e
         return cum[r, i] + (t_s - r * step_s) * hp[r, i]
 
     tk = tau[:K]
-    G = np.empty((K, n, n))
+    # vectorised over (k, i, j) for the holds and over (k, j, slice) per origin i for the paths
+    # (a loop over pairs cost 0.25 s a plan; shade_map replans several times a day)
+    jj3 = np.arange(n)[None, None, :]
+    t_arr = tk[:, None, None] + dur[None]
+    hold = cum_at(tau[np.arange(K)[:, None, None] + off[None]], jj3) - cum_at(t_arr, jj3)
+    G = hold - energy[None]
+    m_max = max(1, int(np.ceil(dur.max() / step_s - 1e-9)))
+    lo = step_s * np.arange(m_max)
     for i in range(n):
-        for j in range(n):
-            t_arr = tk + dur[i, j]
-            hold = cum_at(tau[np.arange(K) + off[i, j]], j) - cum_at(t_arr, j)
-            path = 0.0
-            if i != j:
-                m = max(1, math.ceil(dur[i, j] / step_s - 1e-9))
-                lo = step_s * np.arange(m)
-                hi = np.minimum(lo + step_s, dur[i, j])
-                mid, w = (lo + hi) / 2.0, hi - lo
-                x = P[i] + (P[j] - P[i]) * mid / dur[i, j]
-                t_mid = tk[:, None] + mid[None, :]
-                rows = np.clip(np.floor(t_mid / step_s).astype(int), 0, n_rows - 1)
-                p_mid = _interp_cols(h, dx_m, rows, np.broadcast_to(x, rows.shape))
-                path = (np.where(t_mid < t_end_s, p_mid, 0.0) * w).sum(axis=1)
-            G[:, i, j] = path + hold - energy[i, j]
+        d = dur[i]  # (n,): 0 for j == i, whose slices all get zero width
+        hi = np.minimum(lo[None, :] + step_s, d[:, None])
+        w = np.maximum(hi - lo[None, :], 0.0)
+        mid = (lo[None, :] + hi) / 2.0
+        frac = np.divide(mid, d[:, None], out=np.zeros_like(mid), where=d[:, None] > 0)
+        x = P[i] + (P - P[i])[:, None] * np.clip(frac, 0.0, 1.0)
+        t_mid = tk[:, None, None] + mid[None]
+        rows = np.clip(np.floor(t_mid / step_s).astype(int), 0, n_rows - 1)
+        p_mid = _interp_cols(h, dx_m, rows, np.broadcast_to(x, rows.shape))
+        G[:, i, :] += (np.where(t_mid < t_end_s, p_mid, 0.0) * w[None]).sum(axis=2)
     V = np.zeros((K + int(off.max()) + 1, n))
     A = np.zeros((K, n), dtype=int)
     jj = np.broadcast_to(np.arange(n), (n, n))
@@ -283,94 +283,170 @@ class Oracle(_Base):
             yield from self._wait_until(horizon)
 
 
-# ---- shade_map (a first version) ----------------------------------------------------------
+# ---- shade_map ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Clock:
-    """What any robot with a clock and its site's coordinates knows: the time and the sun's direction.
+    """What the robot itself knows: its clock, its site's computed sun and its own motor.
 
-    now_s    the simulated clock [s since the run's start]
-    sun_deg  t_s -> (azimuth_deg, elevation_deg) of the sun, computed (not measured)
+    now_s      the simulated clock [s since the run's start]
+    sun_deg    t_s -> (azimuth_deg, elevation_deg) of the sun, computed (not measured)
+    move_cost  (x0_m, x1_m) -> (duration_s, energy_j at the motor rail) of a move: the robot's
+               own motor model, the same one the oracle plans with
     """
 
     now_s: Callable[[], float]
     sun_deg: Callable[[float], tuple[float, float]]
+    move_cost: Callable[[float, float], tuple[float, float]] | None = None
+
+
+def clear_sky_ghi_w_m2(elevation_deg):
+    """Haurwitz's clear-sky global horizontal irradiance [W/m2] for a solar elevation [deg].
+
+    GHI = 1098 cos(z) exp(-0.059 / cos(z)), z the zenith angle, 0 with the sun below the
+    horizon (Haurwitz 1945; the form pvlib.clearsky.haurwitz implements). Written out here
+    because pvlib's function takes a pandas Series (about 1 ms a call) and the policy calls it
+    for one number at a time; a test pins it to pvlib's.
+    """
+    cz = np.sin(np.radians(np.asarray(elevation_deg, dtype=float)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ghi = 1098.0 * cz * np.exp(-0.059 / cz)
+    return np.where(cz > 0.0, ghi, 0.0)
+
+
+def predict_map(val: np.ndarray, tod_s: np.ndarray, row_s: float) -> np.ndarray:
+    """The learnt map as a field: rows every ``row_s`` over a day, a column per plan position.
+
+    ``val[k, g]`` is the latest reading [W] in time-of-day slot k at position g (NaN where none),
+    ``tod_s[k, g]`` the time of day [s] it was taken. Per position, the prediction at a row's
+    midpoint is the linear interpolation in time of day between the position's readings, held
+    flat before the first and after the last; 0 for a position never read.
+    """
+    n_rows = max(1, math.ceil(86400.0 / row_s - 1e-9))
+    t = (np.arange(n_rows) + 0.5) * row_s
+    out = np.zeros((n_rows, val.shape[1]))
+    for g in range(val.shape[1]):
+        k = np.flatnonzero(~np.isnan(val[:, g]))
+        if k.size:
+            out[:, g] = np.interp(t, tod_s[k, g], val[k, g])
+    return out
 
 
 class ShadeMap(_Base):
-    """Learns power versus (position, sun direction) from its own readings; moves where the map says.
+    """Learns power versus position and the sun's place in its daily path from its own readings,
+    plans the day on that map as the oracle plans on the truth, and replans when a reading misses.
 
-    A first version. The map is every reading the policy has taken: (sun azimuth, sun
-    elevation, position, power). Its prediction at position bin b (bins ``sweep_step_m``
-    wide) for a sun direction s is the Gaussian-kernel mean of the readings in bin b,
-    weighted by exp(-d^2 / 2 sigma^2) with d the angle between s and the reading's sun
-    direction (degrees of azimuth and elevation, taken as a plane; sigma =
-    ``map_sun_sigma_deg``); a bin is *known* for s if it holds a reading within 2 sigma.
+    **The map.** The wire's plan positions (every ``sweep_step_m``, as ``periodic_sweep`` reads
+    it) by the time of day in slots of ``map_slot_s``: the time since the run's start modulo a
+    day, i.e. the sun's hour angle, which fixes its place along the day's path; the path itself
+    moves slowly with the season (declination: < 0.5 deg a day), which the map follows by letting
+    the latest reading in a cell replace older ones rather than by modelling it. A reading
+    counts at a plan position if the robot stands within a quarter spacing of it. The map's
+    prediction for a cell is its reading, linearly interpolated over the day between the
+    position's readings (:func:`predict_map`).
 
-    At each wake (every ``check_period_s``), after the reading P0 (which joins the map):
+    **Exploring** (while fewer than ``map_known_fraction`` of the positions hold a reading from
+    an earlier day within ``map_reach_s`` of this time of day, which is the case all of the
+    first sunny day): walk
+    the wire end to end and back, reading at every plan position; where a reading is within
+    ``map_hold_fraction`` of the clear-sky ceiling the robot holds one slot before walking on,
+    so a sunny spot found is used. The ceiling is the highest reading so far relative to
+    Haurwitz's clear-sky irradiance (:func:`clear_sky_ghi_w_m2`) at the sun's computed elevation,
+    times that irradiance now.
 
-    - P0 <= ``power_threshold_w``: sleep;
-    - fewer than ``map_known_fraction`` of the bins known over the coming interval (the sun
-      at now, now + check_period_s / 2 and now + check_period_s): SWEEP the wire as
-      ``periodic_sweep`` does, every reading joining the map, and park at the best; but at
-      most one sweep starts per ``sweep_period_s``: in between, act as the paper's STS does
-      (condition A, then a search; its readings join the map too);
-    - otherwise predict the mean power over the coming interval per bin, and move to the
-      best bin's centre if the prediction here is below the best's by more than
-      ``drop_fraction`` (condition A's form: move *before* the shade arrives); then, if the
-      reading there misses the prediction for now by more than ``drop_fraction``, fall back
-      to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised step),
-      its readings joining the map.
+    **Exploiting** (the map covers the coming hours): plan the rest of the day with
+    :func:`plan_day`, the oracle's dynamic programme, on the map's prediction instead of the
+    true field, with the robot's own move costs (the :class:`Clock`'s ``move_cost``); execute
+    it, reading at every move's end and every ``map_slot_s`` while holding, each reading joining
+    the map. A reading below the prediction by more than ``drop_fraction`` falls back to the
+    paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised step; its
+    readings join the map); after it, and after a reading above the prediction by as much,
+    replan. A reading at or below ``power_threshold_w`` while even the clear-sky ceiling is below
+    four times that (night, or before the first sunny reading) sleeps ``check_period_s``; a
+    reading as low in the shade of a sunny day does not.
 
-    It reads only its own readings, its clock and the computed sun (a :class:`Clock`), never
-    the field. What it does not do yet: weigh a move's motor energy against the predicted
-    gain, tell a cloud from a crown (a cloudy reading lowers the map), or forget old readings
-    as leaves grow or fall. The issue's target (>= 95 % of the oracle) is not claimed; see
-    docs/policies.md for what was measured.
+    It reads only its own readings, its clock, the computed sun and its motor model, never
+    the field. What it does not do: tell a cloud from a crown (a cloudy day's readings lower
+    the cells they fall in until sunny readings replace them, and trigger searches and
+    replans), or foresee the battery (like the oracle).
     """
 
     needs_clock = True
+    ROW_S = 60.0  # the predicted field's time step [s] for the plan (the oracle's field is per grid step)
 
     def __init__(self, params: PolicyParams, length_m: float, start_m: float, clock: Clock):
         super().__init__(params, length_m, start_m)
         self.clock = clock
-        self.sweeper = PeriodicSweep(params, length_m, start_m)
         self.searcher = _sts.PaperSTS(params, length_m, start_m)
         self.searcher.step_m = params.reinit_step_m
         n = max(1, math.ceil(self.length_m / params.sweep_step_m - 1e-9))
-        self.edges_m = np.linspace(0.0, self.length_m, n + 1)
-        self.centres_m = (self.edges_m[:-1] + self.edges_m[1:]) / 2.0
-        self.map_rows: list[tuple[float, float, int, float]] = []  # (az, el, bin, p)
-        self.sweeps = 0
+        self.grid_m = np.linspace(0.0, self.length_m, n + 1)
+        self.spacing_m = float(self.grid_m[1] - self.grid_m[0])
+        self.slot_s = float(params.map_slot_s)
+        self.n_slots = max(1, math.ceil(86400.0 / self.slot_s - 1e-9))
+        self.val = np.full((self.n_slots, self.grid_m.size), np.nan)  # latest reading per cell [W]
+        self.tod_of = np.zeros(self.val.shape)  # its time of day [s]
+        self.day_of = np.full(self.val.shape, -1, dtype=int)  # the day of each cell's reading
+        self.ratio = 0.0  # highest reading / clear-sky GHI so far [W per W/m2]
+        self.direction = 1 if self.position_m < self.length_m / 2.0 else -1
+        self._costs: dict[tuple[float, float], tuple[float, float]] = {}
+        self.plans = 0
         self.fallbacks = 0
-        self.last_sweep_s = -math.inf
+        self.explore_readings = 0
 
-    def _bin(self, x_m: float) -> int:
-        return int(min(len(self.centres_m) - 1, max(0, np.searchsorted(self.edges_m, x_m, side="right") - 1)))
+    # -- the map -------------------------------------------------------------------------
+    def _slot(self, t_s: float) -> int:
+        return int((t_s % 86400.0) // self.slot_s) % self.n_slots
+
+    def _cell_index(self, x_m: float) -> int | None:
+        g = int(round(x_m / self.spacing_m))
+        g = min(max(g, 0), self.grid_m.size - 1)
+        return g if abs(x_m - self.grid_m[g]) <= 0.25 * self.spacing_m + 1e-9 else None
 
     def learn(self, x_m: float, p_w: float) -> None:
-        az, el = self.clock.sun_deg(self.clock.now_s())
-        self.map_rows.append((float(az), float(el), self._bin(x_m), float(p_w)))
+        now = self.clock.now_s()
+        g = self._cell_index(x_m)
+        if g is not None:
+            self.val[self._slot(now), g] = p_w
+            self.day_of[self._slot(now), g] = int(now // 86400.0)
+            self.tod_of[self._slot(now), g] = now % 86400.0
+        ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
+        if ghi > 50.0:  # the sun well up: a ratio near the horizon is noise over nothing
+            self.ratio = max(self.ratio, p_w / ghi)
 
-    def predict(self, suns: list[tuple[float, float]]) -> tuple[np.ndarray, float]:
-        """(mean predicted power per bin over the sun directions, fraction of bins known at all of them)."""
-        n = len(self.centres_m)
-        if not self.map_rows:
-            return np.zeros(n), 0.0
-        rows = np.asarray(self.map_rows)
-        sig = self.p.map_sun_sigma_deg
-        bins = rows[:, 2].astype(int)
-        pred = np.zeros(n)
-        known = np.ones(n, dtype=bool)
-        for az, el in suns:
-            d2 = (rows[:, 0] - az) ** 2 + (rows[:, 1] - el) ** 2
-            w = np.exp(-0.5 * d2 / sig ** 2)
-            sw = np.bincount(bins, weights=w, minlength=n)
-            swp = np.bincount(bins, weights=w * rows[:, 3], minlength=n)
-            near = np.bincount(bins, weights=(d2 <= (2.0 * sig) ** 2).astype(float), minlength=n) > 0
-            known &= near
-            pred += np.where(sw > 0, swp / np.maximum(sw, 1e-300), 0.0)
-        return pred / len(suns), float(known.mean())
+    def known_fraction(self, t_s: float) -> float:
+        """Fraction of plan positions holding a reading from an earlier day within map_reach_s of
+        this time of day (either side)."""
+        s = self._slot(t_s)
+        k = max(1, math.ceil(self.p.map_reach_s / self.slot_s))
+        rows = (s + np.arange(-k, k + 1)) % self.n_slots
+        today = int(t_s // 86400.0)
+        return float(((self.day_of[rows] >= 0) & (self.day_of[rows] < today)).any(axis=0).mean())
 
+    def ceiling_w(self, t_s: float) -> float:
+        return self.ratio * float(clear_sky_ghi_w_m2(self.clock.sun_deg(t_s)[1]))
+
+    def _cost(self, x0: float, x1: float) -> tuple[float, float]:
+        key = (x0, x1)
+        if key not in self._costs:
+            if self.clock.move_cost is None:
+                raise ValueError("shade_map needs the Clock's move_cost to plan")
+            self._costs[key] = self.clock.move_cost(x0, x1)
+        return self._costs[key]
+
+    def plan_rest_of_day(self) -> tuple[Plan, float, np.ndarray]:
+        now = self.clock.now_s()
+        origin = now - (now % 86400.0)
+        pred = predict_map(self.val, self.tod_of, self.ROW_S)
+        plan = plan_day(pred, self.ROW_S, self.spacing_m, now - origin, 86400.0, self.position_m, self.grid_m,
+                        self.p.oracle_epoch_s, self._cost)
+        self.plans += 1
+        return plan, origin, pred
+
+    def expected_w(self, pred: np.ndarray, t_s: float, x_m: float) -> float:
+        row = min(int((t_s % 86400.0) // self.ROW_S), pred.shape[0] - 1)
+        return float(_interp_cols(pred, self.spacing_m, np.array([row]), np.array([x_m]))[0])
+
+    # -- the sub-policies ------------------------------------------------------------------
     def _delegate(self, gen):
         """Run a sub-policy's generator as ours, learning from each of its readings."""
         reply = None
@@ -382,67 +458,80 @@ class ShadeMap(_Base):
             reply = yield cmd
             if isinstance(cmd, Move):
                 self.position_m = float(reply)
-            elif isinstance(cmd, _sts.Measure):
+            elif isinstance(cmd, _sts.Measure) and reply is not None:
                 self.learn(self.position_m, float(reply))
 
-    def _sync(self, sub: _Base) -> None:
-        sub.position_m = self.position_m
-        sub.events = self.events
+    def _explore_step(self, p_w: float, held: bool):
+        """One step of the walk: hold a slot at a near-ceiling reading (not twice running), else
+        walk on to the next plan position (reversing at the ends)."""
+        if not held and p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s()):
+            self.state = State.HOLD
+            self._record("explore_hold", p_w)
+            yield Wait(self.slot_s)
+            return True
+        g = self._cell_index(self.position_m)
+        here = round(self.position_m / self.spacing_m) if g is None else g
+        nxt = here + self.direction
+        if not 0 <= nxt < self.grid_m.size:
+            self.direction = -self.direction
+            nxt = here + self.direction
+        self.state = State.SWEEP
+        self._record("explore", p_w)
+        yield from self._move(float(self.grid_m[nxt]))
+        yield Wait(self.p.wait_s)
+        return False
 
     def run(self) -> PolicyGen:
+        plan, origin, pred, moves = None, 0.0, None, []
+        held = False
         while True:
-            p0 = yield from self._measure()
-            self.learn(self.position_m, p0)
-            if p0 <= self.p.power_threshold_w:
-                self.state = State.SLEEP
-                self._record("sleep", p0)
+            p = yield from self._measure()
+            now = self.clock.now_s()
+            expected = None if pred is None or now >= origin + 86400.0 else self.expected_w(pred, now, self.position_m)
+            self.learn(self.position_m, p)
+            if p <= self.p.power_threshold_w and self.ceiling_w(now) <= 4.0 * self.p.power_threshold_w:
+                self.state = State.SLEEP  # no sun around: not even the open sky would give much
+                self._record("sleep", p)
+                plan, pred = None, None
                 yield Wait(self.p.check_period_s)
                 continue
-            now, T = self.clock.now_s(), self.p.check_period_s
-            pred, known = self.predict([self.clock.sun_deg(now + f * T) for f in (0.0, 0.5, 1.0)])
-            if known < self.p.map_known_fraction and now - self.last_sweep_s < self.p.sweep_period_s:
-                # not enough map and swept lately: the paper's STS meanwhile (its readings are learnt)
-                if self.searcher.condition_a(p0):
-                    self._sync(self.searcher)
+            if self.known_fraction(now) < self.p.map_known_fraction:
+                plan, pred = None, None
+                self.explore_readings += 1
+                held = yield from self._explore_step(p, held)
+                continue
+            if plan is not None and expected is not None:
+                if p < expected * (1.0 - self.p.drop_fraction):
+                    self.fallbacks += 1
+                    self._record("map_missed", p)
+                    self.searcher.position_m, self.searcher.events = self.position_m, self.events
+                    self.searcher.step_m = self.p.reinit_step_m
                     self.state = State.SEARCH
-                    yield from self._delegate(self.searcher.search(p0))
-                self.g_best_w, self.x_best_m = self.searcher.g_best_w, self.searcher.x_best_m
+                    yield from self._delegate(self.searcher.search(p))
+                    plan = None
+                elif p > expected * (1.0 + self.p.drop_fraction):
+                    self._record("map_exceeded", p)
+                    plan = None
+            if plan is None or now >= origin + 86400.0:
+                plan, origin, pred = self.plan_rest_of_day()
+                moves = list(plan.moves)
                 self.state = State.HOLD
-                self._record("hold", p0)
-                yield Wait(T)
-                continue
-            if known < self.p.map_known_fraction:
-                self.last_sweep_s = now
-                self._sync(self.sweeper)
-                self.state = State.SWEEP
-                yield from self._delegate(self.sweeper.sweep(p0))
-                self.sweeps += 1
-                self.g_best_w, self.x_best_m = self.sweeper.g_best_w, self.sweeper.x_best_m
-                self.state = State.HOLD
-                yield Wait(T)
-                continue
-            best = int(np.argmax(pred))
-            here = self._bin(self.position_m)
-            p = p0
-            self.g_best_w, self.x_best_m = float(pred[best]), float(self.centres_m[best])
-            if best != here and pred[here] < pred[best] * (1.0 - self.p.drop_fraction):
+                self.g_best_w = plan.value_j / 3600.0  # the planned rest of the day [Wh]
+                self._record("plan", p)
+            now = self.clock.now_s()
+            if moves and origin + moves[0][0] <= now + 1e-6:
+                _, target = moves.pop(0)
                 self.state = State.MOVE
-                self._record("map_move", p0)
-                yield from self._move(self.centres_m[best])
+                self.x_best_m = target
+                self._record("map_move", p)
+                yield from self._move(target)
                 yield Wait(self.p.wait_s)
-                p = yield from self._measure()
-                self.learn(self.position_m, p)
-            expected, _ = self.predict([self.clock.sun_deg(self.clock.now_s())])
-            if p < expected[self._bin(self.position_m)] * (1.0 - self.p.drop_fraction):
-                self.fallbacks += 1
-                self._record("map_missed", p)
-                self._sync(self.searcher)
-                self.state = State.SEARCH
-                yield from self._delegate(self.searcher.search(p))
-                self.searcher.step_m = self.p.reinit_step_m
+                continue
             self.state = State.HOLD
-            self._record("hold", p)
-            yield Wait(T)
+            nxt = now + self.slot_s - (now % self.slot_s) if now % self.slot_s > 1e-6 else now + self.slot_s
+            if moves:
+                nxt = min(nxt, origin + moves[0][0])
+            yield Wait(max(nxt - now, self.p.wait_s))
 
 
 POLICIES = {"periodic_sweep": PeriodicSweep, "oracle": Oracle, "shade_map": ShadeMap}

@@ -631,8 +631,8 @@ class Policy(_Section):
         "`periodic_sweep`: traverses the whole wire every `sweep_period_s` and parks at the best reading. "
         "`oracle`: knows the true power field and plans the day's moves by dynamic programming "
         "(an upper bound for scoring the others; see docs/policies.md). `shade_map`: learns power versus "
-        "position and sun direction from its own readings and moves where the map predicts the most "
-        "(a first version; see docs/policies.md).")
+        "position and time of day from its own readings (exploring on the first sunny day) and plans each "
+        "day on that map as the oracle plans on the truth (see docs/policies.md).")
     power_threshold_w: float = _f(0.05, "W", PAPER + ": P0 > 0.05 W means sun around",
                                   "Below this measured power the robot sleeps.", ge=0)
     drop_fraction: float = _f(0.2, "-", PAPER + ": condition A, 20 % below G_best",
@@ -662,18 +662,27 @@ class Policy(_Section):
     oracle_position_step_m: float = _f(1.0, "m", "assumption: narrower than a sun fleck",
                                        "`oracle`: spacing of the positions it plans over (the position grid).",
                                        gt=0)
-    map_sun_sigma_deg: float = _f(8.0, "deg", "tuned: the best of 2, 4, 6, 8, 12 deg on the default scenario's "
-                                  "first 7 days (docs/policies.md)",
-                                  "`shade_map`: width of the kernel over sun directions that weighs past readings.",
-                                  gt=0, le=90)
     retry_wait_s: float = _f(30.0, "s", "assumption: the firmware retries a failed reading soon, not at once",
                              "Wait before retrying a failed sensor reading.", gt=0, le=86400)
     max_retries: int = _f(3, "-", "assumption",
                           "Quick retries of a failed reading; after these it retries every check_period_s.",
                           ge=0, le=1000)
-    map_known_fraction: float = _f(0.8, "-", "assumption",
-                                   "`shade_map`: sweep (explore) when fewer position bins than this hold a reading "
-                                   "within 2 map_sun_sigma_deg of the coming sun directions.", ge=0, le=1)
+    map_known_fraction: float = _f(0.5, "-", "tuned: 0.3, 0.5 and 0.8 tried on the default scenario's first 7 days "
+                                   "(0.8 re-explores for days; docs/policies.md)",
+                                   "`shade_map`: explore (walk the wire, reading every `sweep_step_m`) while fewer "
+                                   "plan positions than this hold a reading from an earlier day within `map_reach_s` "
+                                   "of the time of day.",
+                                   ge=0, le=1)
+    map_slot_s: float = _f(300.0, "s", "assumption: the oracle's epoch; a sun fleck crosses a 1 m cell in minutes",
+                           "`shade_map`: width of the map's time-of-day slots (and of its holds between readings).",
+                           ge=10, le=3600)
+    map_reach_s: float = _f(3600.0, "s", "assumption: a walk of the 30 m wire and back takes an hour",
+                            "`shade_map`: how near in the time of day (either side) a past reading must be "
+                            "for its position to count as known.", gt=0, le=86400)
+    map_hold_fraction: float = _f(0.9, "-", "assumption: a reading this close to the clear-sky ceiling leaves "
+                                  "little to find elsewhere",
+                                  "`shade_map`: while exploring, hold one slot where a reading reaches this fraction "
+                                  "of the clear-sky ceiling.", gt=0, le=2)
 
 
 # ---- faults injected into the simulated robot (section `faults`, a list) --------------------

@@ -251,6 +251,22 @@ def test_oracle_nets_the_most(compared):
     assert df.loc[df.policy == "oracle", "oracle_fraction"].item() == pytest.approx(1.0)
 
 
+def test_oracle_bounds_even_when_a_full_pack_curtails(tmp_path):
+    """The shipped 2 Ah pack fills on the first day (over 7 days periodic_sweep used to net 121 %
+    of the oracle): net_wh adds the curtailed harvest back, so
+    the oracle still bounds the others (before that, a policy that moved more netted more)."""
+    from raccoonsim.cli import main
+
+    out = tmp_path / "c"
+    assert main(["compare", str(DEFAULT), "--days", "7", "--policies", "paper_sts,periodic_sweep,oracle",
+                 "--out", str(out)]) == 0
+    df = pd.read_parquet(out / "comparison.parquet").set_index("policy")
+    assert (df.curtailed_wh > 1.0).all()  # the premise: every policy is curtailed
+    assert (df.net_wh["oracle"] >= df.net_wh).all(), df.net_wh.to_dict()
+    logic = df.harvested_wh + df.curtailed_wh - df.motor_wh - df.net_wh
+    np.testing.assert_allclose(logic, 7 * 24 * 0.12, rtol=1e-9)
+
+
 def test_compare_unknown_policy_is_one_line_error(tmp_path):
     proc = subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", "compare", str(DEFAULT), "--days", "1",
                            "--policies", "paper_sts,telepathy", "--out", str(tmp_path / "x")],
@@ -296,27 +312,112 @@ def _fleck_world():
     return sun_deg, peak_m, profile
 
 
-def test_shade_map_learns_then_goes_where_the_fleck_will_be():
+class _Driver:
+    """Runs a policy against profile(x, t): 60 s per metre moved, Waits advance the clock."""
+
+    def __init__(self, pol, profile):
+        self.pol, self.profile = pol, profile
+        self.gen = pol.run()
+        self.x, self.t, self.reply = pol.position_m, 0.0, None
+        self.energy_j = 0.0  # what the robot harvested: profile integrated along its path
+
+    def run_until(self, t_end: float) -> None:
+        while self.t < t_end:
+            cmd = self.gen.send(self.reply)
+            if isinstance(cmd, sts.Measure):
+                self.reply = float(self.profile(self.x, self.t))
+            elif isinstance(cmd, sts.Move):
+                dur = 60.0 * abs(cmd.target_m - self.x)
+                self.energy_j += dur * self.profile((self.x + cmd.target_m) / 2.0, self.t + dur / 2.0)
+                self.t += dur
+                self.x = self.reply = cmd.target_m
+            else:
+                n = max(1, int(cmd.duration_s // 60.0))
+                self.energy_j += sum(cmd.duration_s / n * self.profile(self.x, self.t + (k + 0.5) * cmd.duration_s / n)
+                                     for k in range(n))
+                self.t += cmd.duration_s
+                self.reply = None
+
+
+def _fleck_clock(box):
     from raccoonsim.policies import Clock
 
     sun_deg, peak_m, profile = _fleck_world()
+
+    def sun(t):  # the fleck world's sun, with the elevation of a clear day (below the horizon at night)
+        tod = t % DAY_S
+        el = 60.0 * math.sin(math.pi * (tod - SUNRISE_S) / (SUNSET_S - SUNRISE_S)) if SUNRISE_S <= tod < SUNSET_S else -10.0
+        return sun_deg(t)[0], el
+
+    return Clock(lambda: box["bot"].t, sun, lambda a, b: (60.0 * abs(b - a), 0.2 * 60.0 * abs(b - a))), peak_m, profile
+
+
+def test_shade_map_explores_the_first_day_then_follows_the_fleck_on_its_map():
     box = {}
-    pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=Clock(lambda: box["bot"].t, sun_deg))
-    bot = box["bot"] = TimedFake(pol, profile)
-    sweeps_by_day, errors = [], []
-    for day in range(3):
-        s0 = pol.sweeps
-        while bot.t < (day + 1) * DAY_S:
-            bot.until_wait(pol.p.check_period_s)
-            t = bot.t - pol.p.check_period_s  # the interval just held, from its start
-            if day == 2 and SUNRISE_S + 3600 <= t % DAY_S < SUNSET_S - 3600:
-                # the fleck's mean position over the interval held
-                errors.append(abs(bot.x - peak_m(t + pol.p.check_period_s / 2)))
-        sweeps_by_day.append(pol.sweeps - s0)
-    assert sweeps_by_day[0] >= 5  # day 1: no map, it explores
-    assert sweeps_by_day[2] <= 1  # day 3: the map covers the day
-    # held within a metre of the fleck's mean position, typically (its sigma is 2 m, the bins 1 m)
-    assert np.median(errors) <= 1.0 and max(errors) <= 3.0, errors
+    clock, peak_m, profile = _fleck_clock(box)
+    pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=clock)
+    bot = box["bot"] = _Driver(pol, profile)
+    bot.run_until(DAY_S)
+    explored_day1, plans_day1 = pol.explore_readings, pol.plans
+    assert explored_day1 >= 100 and plans_day1 == 0  # day 1: no past day to plan on; it walks the wire
+    bot.run_until(2 * DAY_S)
+    e0 = bot.energy_j
+    errors = []
+    while bot.t < 3 * DAY_S:
+        bot.run_until(bot.t + 60.0)
+        if SUNRISE_S + 3600 <= bot.t % DAY_S < SUNSET_S - 3600:
+            errors.append(abs(bot.x - peak_m(bot.t)))
+    assert pol.explore_readings - explored_day1 <= 20  # days 2-3: the map covers the day
+    assert pol.plans > plans_day1
+    # on the fleck (sigma 2 m, plan positions 1 m apart): the move ahead of it is planned, not searched
+    assert np.median(errors) <= 1.0 and max(errors) <= 3.0, (np.median(errors), max(errors))
+    # and the day's harvest is near what sitting on the fleck's peak all day would give
+    ideal = sum(60.0 * profile(peak_m(t), t) for t in np.arange(2 * DAY_S, 3 * DAY_S, 60.0))
+    assert bot.energy_j - e0 >= 0.93 * ideal, (bot.energy_j - e0, ideal)
+
+
+def test_predict_map_interpolates_each_position_in_time_of_day():
+    from raccoonsim.policies import predict_map
+
+    val = np.full((4, 3), np.nan)
+    tod = np.zeros((4, 3))
+    val[0, 0], tod[0, 0] = 1.0, 0.0 * 21600 + 3600.0  # position 0 read at 01:00 and 13:00
+    val[2, 0], tod[2, 0] = 3.0, 2 * 21600 + 3600.0
+    val[1, 2], tod[1, 2] = 0.5, 30000.0  # position 2 read once
+    out = predict_map(val, tod, 3600.0)  # rows at 00:30, 01:30, ...
+    assert out.shape == (24, 3)
+    assert out[0, 0] == 1.0 and out[23, 0] == 3.0  # held flat outside the readings
+    assert out[7, 0] == pytest.approx(1.0 + 2.0 * (7.5 - 1.0) / 12.0)  # 07:30, between 01:00 and 13:00
+    assert np.all(out[:, 1] == 0.0)  # never read
+    assert np.all(out[:, 2] == 0.5)
+
+
+def test_clear_sky_ceiling_is_haurwitz_as_pvlib_computes_it():
+    import pvlib
+
+    from raccoonsim.policies import clear_sky_ghi_w_m2
+
+    el = np.array([-5.0, 0.0, 3.0, 20.0, 45.0, 89.0])
+    want = pvlib.clearsky.haurwitz(pd.Series(90.0 - el))["ghi"].to_numpy()
+    np.testing.assert_allclose(clear_sky_ghi_w_m2(el), want, rtol=1e-12, atol=1e-9)
+
+
+def test_clock_sun_is_within_a_hundredth_of_a_degree_of_the_solar_position():
+    import simpy
+
+    import raccoonsim
+    from raccoonsim import solar
+    from raccoonsim.engine import Engine
+
+    sc = raccoonsim.load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", days=2)
+    clock = Engine(sc)._clock(simpy.Environment())
+    t = np.linspace(0.0, 2 * 86400.0 - 1.0, 400)
+    sp = solar.solar_position(pd.DatetimeIndex(sc.start_timestamp() + pd.to_timedelta(t, unit="s")),
+                              sc.site.latitude_deg, sc.site.longitude_deg, sc.site.altitude_m)
+    got = np.array([clock.sun_deg(x) for x in t])
+    up = sp["apparent_elevation"].to_numpy() > 0
+    assert np.abs(got[up, 1] - sp["apparent_elevation"].to_numpy()[up]).max() < 0.01
+    assert np.abs((got[up, 0] - sp["azimuth"].to_numpy()[up] + 180.0) % 360.0 - 180.0).max() < 0.02
 
 
 def test_shade_map_needs_a_clock_and_never_a_world():
