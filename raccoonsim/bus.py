@@ -28,7 +28,7 @@ from . import motor as mot
 from . import mppt as mppt_mod
 from . import sensors
 from . import sts
-from .stretch import run_path, run_stretch
+from .stretch import probe, run_path, run_stretch
 from .field import DayField, PowerField
 from .output import TIMESERIES_COLUMNS
 from .scenario import Scenario
@@ -448,11 +448,18 @@ class PowerBus:
         j = int(np.clip(np.searchsorted(pos, x, side="right") - 1, 0, len(pos) - 2))
         w = (x - pos[j]) / (pos[j + 1] - pos[j])
         pv = day.pv_mpp_w
-        available = pv[rows, j] * (1.0 - w) + pv[rows, j + 1] * w
-        panel, v_panel, shunt, charge = self._panel_chain(available)
         logic_out = self.logic_w + self.payload_w if self.alive else 0.0
         draw = self._draw_w(logic_out, 0.0)
         floor = self.buck.min_input_v if self.alive else 0.0
+        # the first row alone first (one scalar step): a stretch not smooth from its start
+        # (a pack at SOC 0, a CC/CV phase) is not worth the day's arrays
+        r0 = rows[0]
+        charge0 = self._panel_chain(float(pv[r0, j] * (1.0 - w) + pv[r0, j + 1] * w))[3]
+        if probe(self.bstate, charge0 - draw, step, self.bp, floor):
+            self._smooth = False  # a limit binds right away: step by step until it no longer does
+            return False
+        available = pv[rows, j] * (1.0 - w) + pv[rows, j + 1] * w
+        panel, v_panel, shunt, charge = self._panel_chain(available)
         res = run_stretch(self.bstate, charge - draw, step, self.bp, v_floor=floor)
         keep = res.k_stop
         if not self.alive and keep > 0:

@@ -292,12 +292,26 @@ def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
         return _empty(st, n_req, "capacity")
     # probe: step 0 with the scalar step (cheap); a stretch that is not smooth from its first
     # step (e.g. every step of a CC or CV phase) costs one scalar step, not an iteration
-    r0 = battery_step(st, float(P[0]), dt0, p, v_floor=floor0)
-    if not r0.feasible or r0.limited or r0.state.charging_enabled != st.charging_enabled:
-        why = ("infeasible" if not r0.feasible else r0.limit if r0.limited else "enable")
+    why = probe(st, float(P[0]), dt0, p, floor0)
+    if why:
         return _empty(st, n_req, why)
     with np.errstate(all="ignore"):
         return _run(st, P, dt, p, floor)
+
+
+def probe(st: BatteryState, power_w: float, dt_s: float, p: BatteryParams, v_floor: float) -> str:
+    """Why a stretch from ``st`` whose first step requests ``power_w`` over ``dt_s`` would stop
+    at that step ("" if it may not): one scalar step, checked as ``run_stretch`` checks it."""
+    r0 = battery_step(st, power_w, dt_s, p, v_floor=v_floor)
+    if not r0.feasible or r0.limited or r0.state.charging_enabled != st.charging_enabled:
+        return "infeasible" if not r0.feasible else r0.limit if r0.limited else "enable"
+    # the step at SOC 0 (self-discharge clamped, e.g. a browned-out pack at night): the
+    # iteration would stop there too ("soc0" at step 0)
+    i0 = r0.current_a
+    gain0 = (p.coulombic_efficiency * i0 if i0 > 0.0 else i0) * dt_s / (3600.0 * st.capacity_ah)
+    if st.soc + gain0 < p.self_discharge_per_month * dt_s / SECONDS_PER_MONTH + _EPS_S:
+        return "soc0"
+    return ""
 
 
 def _for_dt_array(fast, dt: np.ndarray):
