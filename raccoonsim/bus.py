@@ -527,8 +527,10 @@ class PowerBus:
     # controller sees depends on the battery: the readings come from the light and the tracker,
     # and every move runs to its end. The bus then only records the clock's intervals (moves,
     # state labels) and integrates them together (``_fast_flush``): at each day's end, or as
-    # soon as the next interval could break the bound; that interval is integrated by the
-    # row-by-row path, which handles a refused load, and the bound is set again from its end.
+    # soon as the next interval could break the bound. The bound is then set again from the
+    # state just integrated (which counts the sun's charge since the last one); only if the
+    # interval does not fit that one either is it integrated by the row-by-row path, which
+    # handles a refused load, and the bound is set again from its end.
     #
     # The bound (``_fast_enter``). With no sun, the pack's terminal power is at most the
     # draw P of the loads, and while its terminal voltage stays above V = floor + margin
@@ -606,11 +608,14 @@ class PowerBus:
             e = self._fast_e_j + draw * (t1 - self.t_s)
             drop = e / self._fast_q_j + self._fast_sd_per_s * (t1 - self._fast_t0)
             if draw > self._fast_p_cap or drop >= self._fast_soc_room:
+                fresh = self._fast_t0 >= self.t_s - EPS_S  # the bound was set here: nothing recorded since
                 self._fast_flush()
                 self._fast = False
                 if draw > self._fast_p_cap:
                     self._fast_p_cap = 1.25 * draw
                 self._fast_retry_s = -math.inf
+                if not fresh and self._fast_try():
+                    continue  # the bound set again from the state just integrated (the sun's charge counted)
                 self._advance_steps(t1, ahead=False)
                 if not self._fast_try():
                     self._advance_steps(t_end_s)
