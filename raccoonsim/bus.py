@@ -701,10 +701,21 @@ class PowerBus:
         # the logic rail: the logic and the mission's payload in force at each piece's middle
         payload = pay_w[np.searchsorted(pay_t, mid, side="right")] if pay_t.size else np.full(a.size, pay_w[0])
         logic = self.logic_w + payload
-        pairs, inv = np.unique(np.stack([logic, motor]), axis=1, return_inverse=True)
-        inv = inv.ravel()
-        draw = np.array([self._draw_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
-        conv_loss = np.array([self._converter_loss_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
+        if not pay_t.size:  # one logic load: the draw per move (memoised), or at rest
+            lo = float(logic[0])
+            if n_mv:
+                d_mv = np.array([self._draw_w(lo, float(w)) for w in m_w])
+                c_mv = np.array([self._converter_loss_w(lo, float(w)) for w in m_w])
+                draw = np.where(moving, d_mv[ii], self._draw_w(lo, 0.0))
+                conv_loss = np.where(moving, c_mv[ii], self._converter_loss_w(lo, 0.0))
+            else:
+                draw = np.full(a.size, self._draw_w(lo, 0.0))
+                conv_loss = np.full(a.size, self._converter_loss_w(lo, 0.0))
+        else:
+            pairs, inv = np.unique(np.stack([logic, motor]), axis=1, return_inverse=True)
+            inv = inv.ravel()
+            draw = np.array([self._draw_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
+            conv_loss = np.array([self._converter_loss_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
         pos = self.field.positions_m
         j = np.clip(np.searchsorted(pos, x, side="right") - 1, 0, len(pos) - 2)
         w = np.clip((x - pos[j]) / (pos[j + 1] - pos[j]), 0.0, 1.0)
