@@ -625,6 +625,17 @@ class ShadingTable:
         for ia, ie in ((a0, e0), (a1, e0), (a0, e1), (a1, e1)):
             self._fill(ia, ie)
         tb = self._table
-        out[up] = ((1 - wa) * (1 - we) * tb[a0, e0] + wa * (1 - we) * tb[a1, e0]
-                   + (1 - wa) * we * tb[a0, e1] + wa * we * tb[a1, e1])
+        # the bilinear sum (1-wa)(1-we) T00 + wa (1-we) T10 + (1-wa) we T01 + wa we T11, in that
+        # order, accumulated in place (fresh (rows, points) temporaries cost more than the sums)
+        acc = tb[a0, e0].astype(float)
+        acc *= (1 - wa) * (1 - we)
+        part = np.empty_like(acc)
+        for ia, ie, c in ((a1, e0, wa * (1 - we)), (a0, e1, (1 - wa) * we), (a1, e1, wa * we)):
+            part[...] = tb[ia, ie]
+            part *= c
+            acc += part
+        if acc.shape[0] == az.size:
+            out = acc
+        else:
+            out[up] = acc
         return _seasonal(out, leaf_factor)

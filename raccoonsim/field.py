@@ -163,16 +163,21 @@ class PowerField:
             lit_w = lit_w + poa.ground_diffuse_w_m2
         lit = np.flatnonzero(lit_w > 0)
         pv = np.empty((n_t, n_x))
-        dark = np.setdiff1d(np.arange(n_t), lit, assume_unique=True)
-        if dark.size:
-            zero = np.zeros((dark.size, n_x))
+        dark = np.flatnonzero(~(lit_w > 0))
+        if dark.size:  # the same for every position: computed on one column, then spread
+            zero = np.zeros((dark.size, 1))
             pv[dark] = solar.pv_power_w(sc, zero, solar.cell_temperature_c(
                 zero, sun.air_temperature_c[dark, None], sun.wind_speed_m_s[dark, None]))
+        pvwatts = sc.panel.model != "cec"
         for b in range(0, lit.size, self.BLOCK_ROWS):
             rows = lit[b:b + self.BLOCK_ROWS]
             t_beam = self.shading.lookup(sun.azimuth_deg[rows], sun.elevation_deg[rows], f)  # (rows, n_x)
-            e_poa = ((poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows])[:, None] * t_beam
-                     + poa.isotropic_w_m2[rows, None] * svf[None, :] + poa.horizon_w_m2[rows, None] * hor[None, :])
+            # (beam + circ) T + iso SVF + hor H, summed in that order; in place (the block's
+            # temporaries are large: fresh ones cost more in page faults than in arithmetic)
+            e_poa = np.multiply((poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows])[:, None], t_beam)
+            tmp = np.multiply(poa.isotropic_w_m2[rows, None], svf[None, :])
+            e_poa += tmp
+            e_poa += np.multiply(poa.horizon_w_m2[rows, None], hor[None, :], out=tmp)
             if ground:
                 # ground-reflected: the open-sky value scaled by the light that reaches the ground
                 beam_h = sun.dni_w_m2[rows] * np.maximum(np.cos(np.radians(sun.zenith_deg[rows])), 0.0)
@@ -182,9 +187,14 @@ class PowerField:
                     scale = np.where(ghi > 0, ground_light / ghi, 0.0)
                 e_poa += (poa.ground_diffuse_w_m2[rows] * scale)[:, None]
             np.maximum(e_poa, 0.0, out=e_poa)
-            t_cell = solar.cell_temperature_c(e_poa, sun.air_temperature_c[rows, None],
-                                              sun.wind_speed_m_s[rows, None])
-            pv[rows] = solar.pv_power_w(sc, e_poa, t_cell)
+            if pvwatts:  # solar.cell_temperature_c and solar.pv_dc_power_w in place, the same operations
+                t_cell = solar.faiman_c(e_poa, sun.air_temperature_c[rows, None], sun.wind_speed_m_s[rows, None],
+                                        out=tmp)
+                pv[rows] = solar.pvwatts_w(e_poa, t_cell, sc.panel.peak_power_w, sc.panel.gamma_per_c, out=e_poa)
+            else:
+                t_cell = solar.cell_temperature_c(e_poa, sun.air_temperature_c[rows, None],
+                                                  sun.wind_speed_m_s[rows, None])
+                pv[rows] = solar.pv_power_w(sc, e_poa, t_cell)
         return DayField(day=day, t0_s=t0_s, step_s=self.step_s,
                         times=starts if starts is not None else centres,
                         positions_m=self.positions_m, pv_mpp_w=pv, sun_elevation_deg=sun.elevation_deg)

@@ -166,6 +166,30 @@ def cell_temperature_c(poa_global_w_m2: np.ndarray, air_temperature_c, wind_spee
     return np.asarray(pvlib.temperature.faiman(poa_global_w_m2, air_temperature_c, wind_speed_m_s), dtype=float)
 
 
+FAIMAN_U0, FAIMAN_U1 = 25.0, 6.84  # pvlib.temperature.faiman's defaults [W/m2/K], [W s/m3/K]
+
+
+def faiman_c(poa_global_w_m2: np.ndarray, air_temperature_c, wind_speed_m_s, out: np.ndarray) -> np.ndarray:
+    """:func:`cell_temperature_c` written into ``out`` (the shape of ``poa_global_w_m2``): pvlib's
+    expression, T_air + E / (u0 + u1 wind), operation for operation (the same numbers)."""
+    loss = np.asanyarray(FAIMAN_U0) + np.asanyarray(FAIMAN_U1) * wind_speed_m_s
+    np.divide(poa_global_w_m2, loss, out=out)
+    return np.add(air_temperature_c, out, out=out)
+
+
+def pvwatts_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
+              gamma_per_c: float, out: np.ndarray) -> np.ndarray:
+    """:func:`pv_dc_power_w` written into ``out``, overwriting ``cell_temperature_c``: pvlib's
+    ``pvwatts_dc`` expression, E 0.001 P_stc (1 + gamma (T_cell - 25)), in its order, never negative."""
+    f = np.subtract(cell_temperature_c, 25.0, out=cell_temperature_c)
+    np.multiply(gamma_per_c, f, out=f)
+    np.add(1, f, out=f)
+    np.multiply(poa_irradiance_w_m2, 0.001, out=out)
+    np.multiply(out, peak_power_w, out=out)
+    np.multiply(out, f, out=out)
+    return np.maximum(out, 0.0, out=out)
+
+
 def pv_dc_power_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
                   gamma_per_c: float) -> np.ndarray:
     """PVWatts MPP power: P = P_stc * E / 1000 * (1 + gamma * (T_cell - 25)), never negative."""

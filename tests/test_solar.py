@@ -60,3 +60,21 @@ def test_multi_day_chunks_give_the_fields_of_single_days(monkeypatch):
         assert (a.times == b.times).all()
     # and clouds differ between days (the per-day draws are not one repeated day)
     assert not np.allclose(chunked[1].pv_mpp_w, chunked[2].pv_mpp_w)
+
+
+def test_the_in_place_cell_temperature_and_pvwatts_are_pvlibs_numbers():
+    """solar.faiman_c and solar.pvwatts_w (the field's in-place versions) give exactly what
+    cell_temperature_c and pv_dc_power_w (pvlib's faiman and pvwatts_dc) give."""
+    from raccoonsim import solar
+
+    rng = np.random.default_rng(3)
+    e = rng.uniform(0.0, 1100.0, (50, 7))
+    e[::5] = 0.0
+    air = rng.uniform(-10.0, 40.0, (50, 1))
+    wind = rng.uniform(0.0, 8.0, (50, 1))
+    t_ref = solar.cell_temperature_c(e, air, wind)
+    p_ref = solar.pv_dc_power_w(e, t_ref, 2.0, -0.004)
+    t = solar.faiman_c(e, air, wind, out=np.empty_like(e))
+    assert np.array_equal(t, t_ref)
+    p = solar.pvwatts_w(e.copy(), t, 2.0, -0.004, out=np.empty_like(e))
+    assert np.array_equal(p, p_ref)
