@@ -100,6 +100,10 @@ class PowerBus:
     deferred: bool = True
     #: [V] headroom kept above the converters' input floors by the deferred integration's bound
     DEFER_MARGIN_V = 0.05
+    #: lowest SOC the deferred integration's bound lets the pack reach (the voltage bound
+    #: below usually sets a higher one; this keeps the SOC clear of 0, where self-discharge
+    #: is clamped and the stretches stop)
+    DEFER_MIN_SOC = 0.005
 
     def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None],
                  sensor_rng: np.random.Generator | None = None, wire: WireGeometry | None = None,
@@ -568,9 +572,9 @@ class PowerBus:
             ocv = bat._ocv(soc, bp)
             return ocv - i_cap * bp.r0_ohm + rc_low >= v_ok and i_cap * r_sum <= 0.4 * ocv
 
-        if st.soc <= 0.02 or not safe(st.soc):
+        if st.soc <= self.DEFER_MIN_SOC or not safe(st.soc):
             return False
-        lo, hi = 0.02, st.soc  # safe(hi); the lowest safe SOC by bisection (OCV rises with SOC)
+        lo, hi = self.DEFER_MIN_SOC, st.soc  # safe(hi); the lowest safe SOC by bisection (OCV rises with SOC)
         if not safe(lo):
             for _ in range(40):
                 mid = 0.5 * (lo + hi)
