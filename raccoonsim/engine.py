@@ -226,8 +226,11 @@ class Engine:
             if isinstance(cmd, sts.Measure):
                 result = bus.measure(env.now)
             elif isinstance(cmd, sts.Move):
-                self._motion_proc = env.process(self._motion(env, bus, cmd.target_m))
-                result = yield self._motion_proc
+                if self.faults:
+                    self._motion_proc = env.process(self._motion(env, bus, cmd.target_m))
+                    result = yield self._motion_proc
+                else:  # nothing can interrupt the move: it runs in the controller, no process of its own
+                    result = yield from self._motion(env, bus, cmd.target_m)
             elif isinstance(cmd, sts.Wait):
                 if cmd.duration_s > 0:
                     if self.mission.active:
