@@ -28,7 +28,7 @@ from . import motor as mot
 from . import mppt as mppt_mod
 from . import sensors
 from . import sts
-from .stretch import run_path, run_stretch
+from .stretch import probe, run_path, run_stretch
 from .field import DayField, PowerField
 from .output import TIMESERIES_COLUMNS
 from .scenario import Scenario
@@ -100,6 +100,10 @@ class PowerBus:
     deferred: bool = True
     #: [V] headroom kept above the converters' input floors by the deferred integration's bound
     DEFER_MARGIN_V = 0.05
+    #: lowest SOC the deferred integration's bound lets the pack reach (the voltage bound
+    #: below usually sets a higher one; this keeps the SOC clear of 0, where self-discharge
+    #: is clamped and the stretches stop)
+    DEFER_MIN_SOC = 0.005
 
     def __init__(self, sc: Scenario, pfield: PowerField, on_day: Callable[[int, dict, list], None],
                  sensor_rng: np.random.Generator | None = None, wire: WireGeometry | None = None,
@@ -448,11 +452,18 @@ class PowerBus:
         j = int(np.clip(np.searchsorted(pos, x, side="right") - 1, 0, len(pos) - 2))
         w = (x - pos[j]) / (pos[j + 1] - pos[j])
         pv = day.pv_mpp_w
-        available = pv[rows, j] * (1.0 - w) + pv[rows, j + 1] * w
-        panel, v_panel, shunt, charge = self._panel_chain(available)
         logic_out = self.logic_w + self.payload_w if self.alive else 0.0
         draw = self._draw_w(logic_out, 0.0)
         floor = self.buck.min_input_v if self.alive else 0.0
+        # the first row alone first (one scalar step): a stretch not smooth from its start
+        # (a pack at SOC 0, a CC/CV phase) is not worth the day's arrays
+        r0 = rows[0]
+        charge0 = self._panel_chain(float(pv[r0, j] * (1.0 - w) + pv[r0, j + 1] * w))[3]
+        if probe(self.bstate, charge0 - draw, step, self.bp, floor):
+            self._smooth = False  # a limit binds right away: step by step until it no longer does
+            return False
+        available = pv[rows, j] * (1.0 - w) + pv[rows, j + 1] * w
+        panel, v_panel, shunt, charge = self._panel_chain(available)
         res = run_stretch(self.bstate, charge - draw, step, self.bp, v_floor=floor)
         keep = res.k_stop
         if not self.alive and keep > 0:
@@ -520,8 +531,10 @@ class PowerBus:
     # controller sees depends on the battery: the readings come from the light and the tracker,
     # and every move runs to its end. The bus then only records the clock's intervals (moves,
     # state labels) and integrates them together (``_fast_flush``): at each day's end, or as
-    # soon as the next interval could break the bound; that interval is integrated by the
-    # row-by-row path, which handles a refused load, and the bound is set again from its end.
+    # soon as the next interval could break the bound. The bound is then set again from the
+    # state just integrated (which counts the sun's charge since the last one); only if the
+    # interval does not fit that one either is it integrated by the row-by-row path, which
+    # handles a refused load, and the bound is set again from its end.
     #
     # The bound (``_fast_enter``). With no sun, the pack's terminal power is at most the
     # draw P of the loads, and while its terminal voltage stays above V = floor + margin
@@ -559,9 +572,9 @@ class PowerBus:
             ocv = bat._ocv(soc, bp)
             return ocv - i_cap * bp.r0_ohm + rc_low >= v_ok and i_cap * r_sum <= 0.4 * ocv
 
-        if st.soc <= 0.02 or not safe(st.soc):
+        if st.soc <= self.DEFER_MIN_SOC or not safe(st.soc):
             return False
-        lo, hi = 0.02, st.soc  # safe(hi); the lowest safe SOC by bisection (OCV rises with SOC)
+        lo, hi = self.DEFER_MIN_SOC, st.soc  # safe(hi); the lowest safe SOC by bisection (OCV rises with SOC)
         if not safe(lo):
             for _ in range(40):
                 mid = 0.5 * (lo + hi)
@@ -599,11 +612,14 @@ class PowerBus:
             e = self._fast_e_j + draw * (t1 - self.t_s)
             drop = e / self._fast_q_j + self._fast_sd_per_s * (t1 - self._fast_t0)
             if draw > self._fast_p_cap or drop >= self._fast_soc_room:
+                fresh = self._fast_t0 >= self.t_s - EPS_S  # the bound was set here: nothing recorded since
                 self._fast_flush()
                 self._fast = False
                 if draw > self._fast_p_cap:
                     self._fast_p_cap = 1.25 * draw
                 self._fast_retry_s = -math.inf
+                if not fresh and self._fast_try():
+                    continue  # the bound set again from the state just integrated (the sun's charge counted)
                 self._advance_steps(t1, ahead=False)
                 if not self._fast_try():
                     self._advance_steps(t_end_s)
@@ -689,10 +705,21 @@ class PowerBus:
         # the logic rail: the logic and the mission's payload in force at each piece's middle
         payload = pay_w[np.searchsorted(pay_t, mid, side="right")] if pay_t.size else np.full(a.size, pay_w[0])
         logic = self.logic_w + payload
-        pairs, inv = np.unique(np.stack([logic, motor]), axis=1, return_inverse=True)
-        inv = inv.ravel()
-        draw = np.array([self._draw_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
-        conv_loss = np.array([self._converter_loss_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
+        if not pay_t.size:  # one logic load: the draw per move (memoised), or at rest
+            lo = float(logic[0])
+            if n_mv:
+                d_mv = np.array([self._draw_w(lo, float(w)) for w in m_w])
+                c_mv = np.array([self._converter_loss_w(lo, float(w)) for w in m_w])
+                draw = np.where(moving, d_mv[ii], self._draw_w(lo, 0.0))
+                conv_loss = np.where(moving, c_mv[ii], self._converter_loss_w(lo, 0.0))
+            else:
+                draw = np.full(a.size, self._draw_w(lo, 0.0))
+                conv_loss = np.full(a.size, self._converter_loss_w(lo, 0.0))
+        else:
+            pairs, inv = np.unique(np.stack([logic, motor]), axis=1, return_inverse=True)
+            inv = inv.ravel()
+            draw = np.array([self._draw_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
+            conv_loss = np.array([self._converter_loss_w(float(lo), float(mo)) for lo, mo in pairs.T])[inv]
         pos = self.field.positions_m
         j = np.clip(np.searchsorted(pos, x, side="right") - 1, 0, len(pos) - 2)
         w = np.clip((x - pos[j]) / (pos[j + 1] - pos[j]), 0.0, 1.0)
