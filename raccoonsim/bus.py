@@ -128,7 +128,8 @@ class PowerBus:
         self.soc = sc.battery.initial_soc
         self.soc0 = self.soc
         self._draws: dict[tuple[float, float], tuple[float, float]] = {}
-        self._moves: dict[tuple[float, float, int], mot.MoveSummary] = {}
+        self._moves: dict[tuple, mot.MoveSummary] = {}
+        self._straight = self.wire.curvature_1_m == 0.0  # a straight wire: the same slope everywhere
         pos = pfield.positions_m
         self._dx = float(pos[-1] - pos[0]) / (pos.size - 1) if pos.size > 1 else 1.0
         if pos.size < 2 or pos[0] != 0.0 or np.abs(np.diff(pos) - self._dx).max() > 1e-9 * max(self._dx, 1.0):
@@ -245,9 +246,13 @@ class PowerBus:
         if abs(dx) < 1e-12 or not self.alive:
             return 0.0
         self._drop_ahead()
-        key = (self.position_m, float(target_m), id(motor))
+        x0, x1 = self.position_m, float(target_m)
+        # a search revisits the same points: the same moves recur. On a straight wire (no
+        # curvature: the slope is the same number everywhere) a move's profile depends only on
+        # its length and direction (motor.move_profile reads the wire only through its slope)
+        key = (abs(x1 - x0), x1 > x0, id(motor)) if self._straight else (x0, x1, id(motor))
         ms = self._moves.get(key)
-        if ms is None:  # a search revisits the same points: the same moves recur
+        if ms is None:
             if len(self._moves) > 65536:
                 self._moves.clear()
             ms = self._moves[key] = mot.move_profile(self.position_m, float(target_m), self.wire, motor)

@@ -400,3 +400,15 @@ def test_impossible_geometry_raises():
     assert wire_mod.check(ok) is None
     assert wire_mod.check(Wire.model_construct(length_m=30.0, height_a_m=8.0, height_b_m=8.0, sag_m=9.0,
                                                azimuth_deg=90.0, anchor_a_xy_m=None, anchor_b_xy_m=None))
+
+
+@pytest.mark.parametrize("heights", [(8.0, 8.0), (8.0, 12.0)])
+def test_on_a_straight_wire_a_move_depends_only_on_its_length_and_direction(p, heights):
+    """The bus memoises move profiles by (length, direction) on a wire without curvature: the
+    slope is then the same number everywhere, so a move from any start is exactly the move of
+    the same length and direction from 0."""
+    g = WireGeometry.from_span(20.0, heights[0], heights[1], 0.0)
+    assert g.curvature_1_m == 0.0
+    for x0, x1 in ((6.0, 6.3), (9.7, 11.65), (13.25, 5.45), (12.7, 14.649999999999999), (3.1, 2.9)):
+        length = abs(x1 - x0)
+        assert mot.move_profile(x0, x1, g, p) == mot.move_profile(0.0, math.copysign(length, x1 - x0), g, p)
