@@ -156,6 +156,11 @@ def _table(p: BatteryParams) -> _Table:
     return t
 
 
+#: the scan stops once what it would still add is this fraction of earlier values (far below
+#: round-off: a one-minute step of a 30 s RC pair has e = 0.14, so 5 doublings instead of 9)
+_RC_NEGLIGIBLE = 1e-20
+
+
 def _rc_path(i: np.ndarray, e: float, c: float, v0: float) -> np.ndarray:
     """y_k = e y_{k-1} + c i_k with y_{-1} = v0: the RC voltage at the end of each step."""
     if _lfilter is not None:
@@ -166,7 +171,7 @@ def _rc_path(i: np.ndarray, e: float, c: float, v0: float) -> np.ndarray:
         a = np.array(e, dtype=float)
         a[0] = 0.0  # y_0 is complete
         shift, n = 1, y.size
-        while shift < n and a[shift:].any():
+        while shift < n and a[shift:].max() > _RC_NEGLIGIBLE:
             y[shift:] = y[shift:] + a[shift:] * y[:-shift]
             a[shift:] = a[shift:] * a[:-shift]
             shift *= 2
@@ -175,7 +180,7 @@ def _rc_path(i: np.ndarray, e: float, c: float, v0: float) -> np.ndarray:
     y[0] += e * v0
     shift, ep = 1, e
     n = y.size
-    while shift < n and ep > 0.0:
+    while shift < n and ep > _RC_NEGLIGIBLE:
         y[shift:] = y[shift:] + ep * y[:-shift]
         shift *= 2
         ep = ep * ep
