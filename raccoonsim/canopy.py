@@ -368,12 +368,25 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
     zmax = raster.max_top_m
     lad = raster.lad_grid()
     opaque = raster.opaque_top_m
+    base_flat, top_flat, lad_flat = (np.ascontiguousarray(a).ravel() for a in (raster.base_m, raster.top_m, lad))
+    opaque_flat = np.ascontiguousarray(opaque).ravel() if opaque is not None else None
+    x_lo, y_lo = raster.x0_m, raster.y0_m
+    x_hi, y_hi = x_lo + nx * c, y_lo + ny * c
     for i in range(nd):  # one direction at a time keeps memory at n_points x n_samples
         dz = d[i, 2]
         if dz <= 1e-9:
             t_max = extent
         else:
             t_max = min(extent, max(0.0, (zmax - pts[:, 2].min()) / dz))
+        # where the last ray leaves the raster's square (beyond it every sample is outside:
+        # open sky), plus two samples against round-off
+        t_out = np.full(pts.shape[0], np.inf)
+        for k, lo_k, hi_k in ((0, x_lo, x_hi), (1, y_lo, y_hi)):
+            if d[i, k] > 1e-12:
+                t_out = np.minimum(t_out, (hi_k - pts[:, k]) / d[i, k])
+            elif d[i, k] < -1e-12:
+                t_out = np.minimum(t_out, (lo_k - pts[:, k]) / d[i, k])
+        t_max = min(t_max, max(0.0, float(t_out.max())) + 2.0 * dt)
         n = int(np.ceil(t_max / dt))
         if n == 0:
             continue
@@ -384,13 +397,14 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
         col = np.floor((x - raster.x0_m) / c).astype(np.int64)
         row = np.floor((y - raster.y0_m) / c).astype(np.int64)
         valid = (col >= 0) & (col < nx) & (row >= 0) & (row < ny)
-        colc = np.clip(col, 0, nx - 1)
-        rowc = np.clip(row, 0, ny - 1)
-        inside = valid & (z >= raster.base_m[rowc, colc]) & (z <= raster.top_m[rowc, colc])
+        np.clip(col, 0, nx - 1, out=col)
+        np.clip(row, 0, ny - 1, out=row)
+        cell = row * nx + col  # the raster's cells by flat index (np.take on the raveled grids)
+        inside = valid & (z >= np.take(base_flat, cell)) & (z <= np.take(top_flat, cell))
         path[i] = inside.sum(axis=1) * dt
-        lad_path[i] = np.where(inside, lad[rowc, colc], 0.0).sum(axis=1) * dt
+        lad_path[i] = np.where(inside, np.take(lad_flat, cell), 0.0).sum(axis=1) * dt
         if opaque is not None:
-            blocked[i] = (valid & (z <= opaque[rowc, colc])).any(axis=1)
+            blocked[i] = (valid & (z <= np.take(opaque_flat, cell))).any(axis=1)
     return path, lad_path, blocked
 
 
