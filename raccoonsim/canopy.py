@@ -368,8 +368,16 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
     zmax = raster.max_top_m
     lad = raster.lad_grid()
     opaque = raster.opaque_top_m
-    base_flat, top_flat, lad_flat = (np.ascontiguousarray(a).ravel() for a in (raster.base_m, raster.top_m, lad))
-    opaque_flat = np.ascontiguousarray(opaque).ravel() if opaque is not None else None
+    # the grids with a ring of cells outside the raster around them (never foliage, never a
+    # trunk: base +inf, top and trunk -inf, no leaves), read by flat index: a sample outside is
+    # clipped into the ring, where nothing counts
+    def ring(a, value):
+        out = np.full((ny + 2, nx + 2), value, dtype=float)
+        out[1:-1, 1:-1] = a
+        return out.ravel()
+
+    base_flat, top_flat, lad_flat = ring(raster.base_m, np.inf), ring(raster.top_m, -np.inf), ring(lad, 0.0)
+    opaque_flat = ring(opaque, -np.inf) if opaque is not None else None
     x_lo, y_lo = raster.x0_m, raster.y0_m
     x_hi, y_hi = x_lo + nx * c, y_lo + ny * c
     for i in range(nd):  # one direction at a time keeps memory at n_points x n_samples
@@ -379,7 +387,8 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
         else:
             t_max = min(extent, max(0.0, (zmax - pts[:, 2].min()) / dz))
         # where the last ray leaves the raster's square (beyond it every sample is outside:
-        # open sky), plus two samples against round-off
+        # open sky), plus two samples against round-off; the sums lose only trailing zeros
+        # (numpy's pairwise summation may then round the LAD integral an ulp differently)
         t_out = np.full(pts.shape[0], np.inf)
         for k, lo_k, hi_k in ((0, x_lo, x_hi), (1, y_lo, y_hi)):
             if d[i, k] > 1e-12:
@@ -396,15 +405,14 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
         z = pts[:, 2:3] + t[None, :] * dz
         col = np.floor((x - raster.x0_m) / c).astype(np.int64)
         row = np.floor((y - raster.y0_m) / c).astype(np.int64)
-        valid = (col >= 0) & (col < nx) & (row >= 0) & (row < ny)
-        np.clip(col, 0, nx - 1, out=col)
-        np.clip(row, 0, ny - 1, out=row)
-        cell = row * nx + col  # the raster's cells by flat index (np.take on the raveled grids)
-        inside = valid & (z >= np.take(base_flat, cell)) & (z <= np.take(top_flat, cell))
+        np.clip(col, -1, nx, out=col)
+        np.clip(row, -1, ny, out=row)
+        cell = (row + 1) * (nx + 2) + (col + 1)
+        inside = (z >= np.take(base_flat, cell)) & (z <= np.take(top_flat, cell))
         path[i] = inside.sum(axis=1) * dt
         lad_path[i] = np.where(inside, np.take(lad_flat, cell), 0.0).sum(axis=1) * dt
         if opaque is not None:
-            blocked[i] = (valid & (z <= np.take(opaque_flat, cell))).any(axis=1)
+            blocked[i] = (z <= np.take(opaque_flat, cell)).any(axis=1)
     return path, lad_path, blocked
 
 

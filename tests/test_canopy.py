@@ -949,3 +949,55 @@ def test_the_sky_view_is_cached_beside_the_shading_table(tmp_path, monkeypatch):
         f.write_bytes(b"not a zip")
     monkeypatch.setattr(cm, "sky_view", lambda *a, **k: ref)
     assert cm.sky_view_cached(raster, pts) is ref
+
+
+def _march_reference(raster, pts, azimuth_deg, elevation_deg):
+    """The ray-march written plainly (every sample to the raster's diagonal, 2-D indexing)."""
+    d = can._directions(np.atleast_1d(azimuth_deg), np.atleast_1d(elevation_deg))
+    ny, nx = raster.top_m.shape
+    c = raster.cell_size_m
+    dt = 0.5 * c
+    extent = np.hypot(nx * c, ny * c)
+    lad, opaque = raster.lad_grid(), raster.opaque_top_m
+    out = [np.zeros((d.shape[0], pts.shape[0])) for _ in range(2)] + [np.zeros((d.shape[0], pts.shape[0]), bool)]
+    for i in range(d.shape[0]):
+        dz = d[i, 2]
+        t_max = extent if dz <= 1e-9 else min(extent, max(0.0, (raster.max_top_m - pts[:, 2].min()) / dz))
+        n = int(np.ceil(t_max / dt))
+        t = (np.arange(n) + 0.5) * dt
+        x, y, z = (pts[:, k:k + 1] + t[None, :] * d[i, k] for k in range(3))
+        col = np.floor((x - raster.x0_m) / c).astype(np.int64)
+        row = np.floor((y - raster.y0_m) / c).astype(np.int64)
+        valid = (col >= 0) & (col < nx) & (row >= 0) & (row < ny)
+        colc, rowc = np.clip(col, 0, nx - 1), np.clip(row, 0, ny - 1)
+        inside = valid & (z >= raster.base_m[rowc, colc]) & (z <= raster.top_m[rowc, colc])
+        out[0][i] = inside.sum(axis=1) * dt
+        out[1][i] = np.where(inside, lad[rowc, colc], 0.0).sum(axis=1) * dt
+        if opaque is not None:
+            out[2][i] = (valid & (z <= opaque[rowc, colc])).any(axis=1)
+    return out
+
+
+def test_the_ray_march_equals_the_plain_march_inside_and_outside_the_raster():
+    """_march stops rays where the last one leaves the raster and reads the grids by flat
+    index through a ring of empty cells: the same path lengths, LAD integrals (to round-off)
+    and trunk hits as the plain march (points inside, on the edge and outside the raster)."""
+    rng = np.random.default_rng(11)
+    ny, nx = 14, 20
+    top = rng.uniform(0.0, 9.0, (ny, nx))
+    top[rng.random((ny, nx)) < 0.3] = 0.0
+    base = np.minimum(top, rng.uniform(2.0, 5.0, (ny, nx)))
+    opaque = np.where(rng.random((ny, nx)) < 0.05, rng.uniform(1.0, 6.0, (ny, nx)), 0.0)
+    raster = can.CanopyRaster(x0_m=-3.0, y0_m=-2.0, cell_size_m=0.5, top_m=top, base_m=base,
+                              leaf_area_density_m2_m3=0.8, extinction_coefficient=0.5,
+                              lad_m2_m3=rng.uniform(0.2, 1.5, (ny, nx)), opaque_top_m=opaque)
+    pts = np.column_stack([rng.uniform(-4.0, 8.0, 25), rng.uniform(-3.0, 6.0, 25), rng.uniform(0.5, 3.0, 25)])
+    pts[0, :2] = (-3.0, -2.0)  # on a corner
+    az = np.concatenate([rng.uniform(0.0, 360.0, 40), [0.0, 90.0, 180.0, 270.0]])
+    el = np.concatenate([rng.uniform(1.0, 89.0, 40), [5.0, 30.0, 60.0, 89.0]])
+    got = can._march(raster, pts, az, el)
+    ref = _march_reference(raster, pts, az, el)
+    np.testing.assert_array_equal(got[0], ref[0])  # samples in foliage: the same count
+    np.testing.assert_array_equal(got[2], ref[2])
+    # the LAD sums over fewer trailing zeros: numpy's pairwise summation may round differently
+    np.testing.assert_allclose(got[1], ref[1], rtol=1e-14, atol=0.0)
