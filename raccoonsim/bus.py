@@ -549,8 +549,10 @@ class PowerBus:
     # Under a current I <= I_cap = P_cap / V the terminal voltage is at least
     # OCV(SOC) - I_cap R0 + sum_k min(v_k, -R_k I_cap) (an RC voltage relaxes toward -R_k I);
     # the lowest SOC where that is still >= V (and I_cap R_eff <= 0.4 OCV: far from the
-    # power maximum) is the floor the SOC may fall to. An interval whose draw exceeds P_cap
-    # (a move heavier than any seen) goes to the row-by-row path and P_cap is raised.
+    # power maximum) is the floor lo the SOC may fall to. While the SOC stays above lo the
+    # terminal voltage stays above that bound at lo (V itself where the voltage sets lo, more
+    # where DEFER_MIN_SOC does), so E / (V Q) is counted with it. An interval whose draw
+    # exceeds P_cap (a move heavier than any seen) goes to the row-by-row path and P_cap is raised.
 
     def _fast_try(self) -> bool:
         """Enter deferred integration if it is allowed and the bound leaves room (throttled)."""
@@ -590,7 +592,10 @@ class PowerBus:
             lo = hi
         throughput_day_ah = (bp.max_charge_current_a + i_cap) * 86400.0 / 3600.0
         q_ah = max(st.capacity_ah - 0.5 * bp.fade_per_full_cycle * throughput_day_ah, 1e-9)
-        self._fast_q_j = v_ok * 3600.0 * q_ah  # energy per unit SOC at the bound's current
+        # energy per unit SOC: while the SOC stays >= lo the terminal voltage stays >= v_lo (>= v_ok;
+        # above it where the SOC floor, not the voltage, sets lo), so the current is <= P / v_lo
+        v_lo = bat._ocv(lo, bp) - i_cap * bp.r0_ohm + rc_low
+        self._fast_q_j = max(v_lo, v_ok) * 3600.0 * q_ah
         self._fast_sd_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH
         self._fast_soc_room = st.soc - lo
         self._fast = True
