@@ -454,6 +454,12 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
     p2 = 2.0 * P
     i, _ = solve(np.full(N, fast.ocv(s0) + a0), rp4, p2, P)
     i[~np.isfinite(i)] = 0.0
+    if N > 1:  # a predictor: the OCV where those currents take the SOC, the RC pairs at steady state
+        gain = np.where(i > 0.0, eta * i, i) * dt / (3600.0 * q0)
+        s_mid = s0 + (np.cumsum(gain) - 0.5 * gain)
+        guess, _ = solve(np.interp(s_mid, t.sk, t.vk) + rho * i, rp4, p2, P)
+        ok = np.isfinite(guess)
+        i[ok] = guess[ok]
     truncated = False
     it = 0
     while True:
