@@ -128,7 +128,8 @@ class PowerBus:
         self.soc = sc.battery.initial_soc
         self.soc0 = self.soc
         self._draws: dict[tuple[float, float], tuple[float, float]] = {}
-        self._moves: dict[tuple[float, float, int], mot.MoveSummary] = {}
+        self._moves: dict[tuple, mot.MoveSummary] = {}
+        self._straight = self.wire.curvature_1_m == 0.0  # a straight wire: the same slope everywhere
         pos = pfield.positions_m
         self._dx = float(pos[-1] - pos[0]) / (pos.size - 1) if pos.size > 1 else 1.0
         if pos.size < 2 or pos[0] != 0.0 or np.abs(np.diff(pos) - self._dx).max() > 1e-9 * max(self._dx, 1.0):
@@ -245,9 +246,13 @@ class PowerBus:
         if abs(dx) < 1e-12 or not self.alive:
             return 0.0
         self._drop_ahead()
-        key = (self.position_m, float(target_m), id(motor))
+        x0, x1 = self.position_m, float(target_m)
+        # a search revisits the same points: the same moves recur. On a straight wire (no
+        # curvature: the slope is the same number everywhere) a move's profile depends only on
+        # its length and direction (motor.move_profile reads the wire only through its slope)
+        key = (abs(x1 - x0), x1 > x0, id(motor)) if self._straight else (x0, x1, id(motor))
         ms = self._moves.get(key)
-        if ms is None:  # a search revisits the same points: the same moves recur
+        if ms is None:
             if len(self._moves) > 65536:
                 self._moves.clear()
             ms = self._moves[key] = mot.move_profile(self.position_m, float(target_m), self.wire, motor)
@@ -544,8 +549,10 @@ class PowerBus:
     # Under a current I <= I_cap = P_cap / V the terminal voltage is at least
     # OCV(SOC) - I_cap R0 + sum_k min(v_k, -R_k I_cap) (an RC voltage relaxes toward -R_k I);
     # the lowest SOC where that is still >= V (and I_cap R_eff <= 0.4 OCV: far from the
-    # power maximum) is the floor the SOC may fall to. An interval whose draw exceeds P_cap
-    # (a move heavier than any seen) goes to the row-by-row path and P_cap is raised.
+    # power maximum) is the floor lo the SOC may fall to. While the SOC stays above lo the
+    # terminal voltage stays above that bound at lo (V itself where the voltage sets lo, more
+    # where DEFER_MIN_SOC does), so E / (V Q) is counted with it. An interval whose draw
+    # exceeds P_cap (a move heavier than any seen) goes to the row-by-row path and P_cap is raised.
 
     def _fast_try(self) -> bool:
         """Enter deferred integration if it is allowed and the bound leaves room (throttled)."""
@@ -585,7 +592,10 @@ class PowerBus:
             lo = hi
         throughput_day_ah = (bp.max_charge_current_a + i_cap) * 86400.0 / 3600.0
         q_ah = max(st.capacity_ah - 0.5 * bp.fade_per_full_cycle * throughput_day_ah, 1e-9)
-        self._fast_q_j = v_ok * 3600.0 * q_ah  # energy per unit SOC at the bound's current
+        # energy per unit SOC: while the SOC stays >= lo the terminal voltage stays >= v_lo (>= v_ok;
+        # above it where the SOC floor, not the voltage, sets lo), so the current is <= P / v_lo
+        v_lo = bat._ocv(lo, bp) - i_cap * bp.r0_ohm + rc_low
+        self._fast_q_j = max(v_lo, v_ok) * 3600.0 * q_ah
         self._fast_sd_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH
         self._fast_soc_room = st.soc - lo
         self._fast = True
