@@ -357,12 +357,15 @@ class ShadeMap(_Base):
     :func:`plan_day`, the oracle's dynamic programme, on the map's prediction instead of the
     true field, with the robot's own move costs (the :class:`Clock`'s ``move_cost``); execute
     it, reading at every move's end and every ``map_slot_s`` while holding, each reading joining
-    the map. A reading below the prediction by more than ``drop_fraction`` falls back to the
-    paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised step; its
-    readings join the map); after it, and after a reading above the prediction by as much,
-    replan. A reading at or below ``power_threshold_w`` while even the clear-sky ceiling is below
-    four times that (night, or before the first sunny reading) sleeps ``check_period_s``; a
-    reading as low in the shade of a sunny day does not.
+    the map. A reading below the prediction by more than ``drop_fraction`` of it (and by at
+    least ``power_threshold_w``: a smaller miss is sensor noise in deep shade, not worth a
+    search) falls back to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the
+    re-initialised step; its readings join the map); after it, and after a reading above the
+    prediction by as much, replan. A reading at or below ``power_threshold_w`` while even the
+    clear-sky ceiling is below four times that (night) sleeps ``check_period_s``; a reading as
+    low in the shade of a sunny day does not. The ceiling's ratio is learnt only from sunlit
+    readings (above four times ``power_threshold_w``); before the first, the ceiling counts as
+    unknown while the computed sun is up, so the first morning is explored, not slept through.
 
     It reads only its own readings, its clock, the computed sun and its motor model, never
     the field. What it does not do: tell a cloud from a crown (a cloudy day's readings lower
@@ -410,7 +413,7 @@ class ShadeMap(_Base):
             self.day_of[self._slot(now), g] = int(now // 86400.0)
             self.tod_of[self._slot(now), g] = now % 86400.0
         ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
-        if ghi > 50.0:  # the sun well up: a ratio near the horizon is noise over nothing
+        if ghi > 50.0 and p_w > 4.0 * self.p.power_threshold_w:  # a sunlit reading, the sun well up
             self.ratio = max(self.ratio, p_w / ghi)
 
     def known_fraction(self, t_s: float) -> float:
@@ -423,7 +426,14 @@ class ShadeMap(_Base):
         return float(((self.day_of[rows] >= 0) & (self.day_of[rows] < today)).any(axis=0).mean())
 
     def ceiling_w(self, t_s: float) -> float:
-        return self.ratio * float(clear_sky_ghi_w_m2(self.clock.sun_deg(t_s)[1]))
+        """The clear-sky ceiling [W]: the best reading's ratio to Haurwitz's GHI, times that GHI
+        now. Before any reading with the sun up (ratio 0) it is unknown: infinite while the
+        computed sun gives more than 100 W/m2 (about 6 deg up), so the first morning in deep
+        shade is explored rather than slept through."""
+        ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(t_s)[1]))
+        if self.ratio == 0.0:
+            return math.inf if ghi > 100.0 else 0.0
+        return self.ratio * ghi
 
     def _cost(self, x0: float, x1: float) -> tuple[float, float]:
         key = (x0, x1)
@@ -501,7 +511,8 @@ class ShadeMap(_Base):
                 held = yield from self._explore_step(p, held)
                 continue
             if plan is not None and expected is not None:
-                if p < expected * (1.0 - self.p.drop_fraction):
+                tol = max(self.p.drop_fraction * expected, self.p.power_threshold_w)  # below the sleep
+                if p < expected - tol:  # threshold a miss is sensor noise, not worth a search
                     self.fallbacks += 1
                     self._record("map_missed", p)
                     self.searcher.position_m, self.searcher.events = self.position_m, self.events
@@ -509,7 +520,7 @@ class ShadeMap(_Base):
                     self.state = State.SEARCH
                     yield from self._delegate(self.searcher.search(p))
                     plan = None
-                elif p > expected * (1.0 + self.p.drop_fraction):
+                elif p > expected + tol:
                     self._record("map_exceeded", p)
                     plan = None
             if plan is None or now >= origin + 86400.0:

@@ -425,3 +425,43 @@ def test_shade_map_needs_a_clock_and_never_a_world():
         sts.make_policy(Policy(kind="shade_map"), L, 2.0)
     assert not sts.needs_world("shade_map") and sts.needs_clock("shade_map")
     assert sts.needs_world("oracle") and not sts.needs_world("paper_sts")
+
+
+def _sunny_clock(box, el_deg):
+    from raccoonsim.policies import Clock
+
+    return Clock(lambda: box["t"], lambda t: (180.0, el_deg), lambda a, b: (60.0 * abs(b - a), 12.0 * abs(b - a)))
+
+
+def test_shade_map_explores_a_dark_first_morning_and_sleeps_at_night():
+    """Before any sunlit reading the ceiling is unknown: with the computed sun up, a reading in
+    deep shade (below power_threshold_w) starts the walk; with the sun down it sleeps."""
+    for el, first_move in ((30.0, True), (-5.0, False)):
+        box = {"t": 8 * 3600.0}
+        pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, el))
+        gen = pol.run()
+        assert isinstance(gen.send(None), sts.Measure)
+        cmd = gen.send(0.01)  # deep shade
+        assert isinstance(cmd, sts.Move) is first_move, cmd
+        if not first_move:
+            assert cmd == sts.Wait(pol.p.check_period_s)
+
+
+def test_shade_map_replans_on_a_miss_but_ignores_one_below_the_sleep_threshold():
+    """A map that predicts 0.10 W everywhere at 09:00 from yesterday; a reading of 0.07 W misses by
+    30 % but by less than power_threshold_w (0.05 W): no search. 0.5 W where 1.0 W was predicted: search."""
+    for predicted, reading, searched in ((0.10, 0.07, False), (1.0, 0.5, True)):
+        box = {"t": 86400.0 + 9 * 3600.0}
+        pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, 40.0))
+        pol.val[:] = predicted
+        pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
+        pol.day_of[:] = 0
+        pol.ratio = 1e-3
+        gen = pol.run()
+        gen.send(None)
+        cmd = gen.send(predicted)  # the first reading matches: a plan, then a wait (nothing to gain by moving)
+        assert isinstance(cmd, sts.Wait) and pol.plans == 1
+        box["t"] += cmd.duration_s
+        assert isinstance(gen.send(None), sts.Measure)
+        gen.send(reading)
+        assert (pol.fallbacks == 1) is searched, (predicted, reading, pol.fallbacks)
