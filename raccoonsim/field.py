@@ -81,7 +81,7 @@ class PowerField:
         self.views = canopy_mod.sky_view_cached(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
         self.sky = weather_mod.Sky(sc, weather_seed)
-        self._chunk: dict[int, tuple] = {}  # day -> (sun, poa) of the chunk being handed out
+        self._chunk: dict[int, tuple] = {}  # day -> (sun, poa, starts, centres) of the chunk being handed out
 
     def close(self) -> None:
         """Save newly computed shading bins to the cache."""
@@ -106,12 +106,9 @@ class PowerField:
     def day(self, day: int) -> DayField:
         """The field for simulated day ``day`` (0-based), truncated at the run's end."""
         k0, n = self._day_steps(day)
-        offsets = (k0 + np.arange(n)) * self.step_s
-        starts = pd.DatetimeIndex(self.start + pd.to_timedelta(offsets, unit="s"))
-        centres = pd.DatetimeIndex(starts + pd.Timedelta(seconds=self.step_s / 2.0))
         if day not in self._chunk:
             self._sky_chunk(day)
-        sun, poa = self._chunk.pop(day)
+        sun, poa, starts, centres = self._chunk.pop(day)
         return self._field(sun, poa, centres, day, float(k0 * self.step_s), starts)
 
     def _sky_chunk(self, day: int) -> None:
@@ -124,10 +121,14 @@ class PowerField:
         splits = [self._day_steps(d)[0] - k0 for d in days]
         sun = self.sky.day(centres, self.step_s, splits)
         poa = self._poa(sun)
+        # the days' interval starts and centres as index slices of the chunk's (the same
+        # values as built per day; pandas costs ~0.4 ms a call whatever the length)
+        starts = pd.DatetimeIndex(self.start + pd.to_timedelta(np.arange(k0, k_end) * self.step_s, unit="s"))
+        mids = pd.DatetimeIndex(starts + pd.Timedelta(seconds=self.step_s / 2.0))
         self._chunk = {}
         for d, a in zip(days, splits):
             sl = slice(a, a + self._day_steps(d)[1])
-            self._chunk[d] = (_rows(sun, sl), _rows(poa, sl))
+            self._chunk[d] = (_rows(sun, sl), _rows(poa, sl), starts[sl], mids[sl])
 
     def _poa(self, sun: solar.SunSky) -> solar.PlaneOfArray:
         sc = self.sc
