@@ -846,7 +846,8 @@ class PowerBus:
         t_end_s = min(t_end_s, self.end_s)
         self._clock = max(self._clock, t_end_s)
         if self._fast:
-            self._fast_advance(t_end_s)
+            if self.t_s < t_end_s - EPS_S:  # (the controller often asks for the time it is at)
+                self._fast_advance(t_end_s)
             return
         if self._ahead is not None:
             self._commit_ahead(t_end_s)

@@ -217,27 +217,38 @@ class Engine:
         """Run the policy while the robot is alive; on a brownout wait until it restarts."""
         sc = self.sc
         result: Any = None
+        faults = bool(self.faults)
+        mission = self.mission.active
+        motor = self.motor
+        Measure, Move, Wait = sts.Measure, sts.Move, sts.Wait
         while bus.alive:
-            bus.advance(env.now)
+            now = env.now
+            bus.advance(now)
             if not bus.alive or bus.boots != boot:  # browned out (and maybe back): reboot
                 break
-            bus.state_label = policy.state.value
+            # (an Enum member's _value_ is its .value without the descriptor's lookup)
+            bus.state_label = policy.state._value_
             cmd = gen.send(result)
-            for d in policy.events:  # decisions taken before this command, stamped now
-                bus.events.append(event_row(env.now, d.decision, bus, d))
-            policy.events.clear()
-            bus.state_label = policy.state.value
-            if isinstance(cmd, sts.Measure):
-                result = bus.measure(env.now)
-            elif isinstance(cmd, sts.Move):
-                if self.faults:
+            if policy.events:
+                for d in policy.events:  # decisions taken before this command, stamped now
+                    bus.events.append(event_row(now, d.decision, bus, d))
+                policy.events.clear()
+            bus.state_label = policy.state._value_
+            if isinstance(cmd, Measure):
+                result = bus.measure(now)
+            elif isinstance(cmd, Move):
+                if faults:
                     self._motion_proc = env.process(self._motion(env, bus, cmd.target_m))
                     result = yield self._motion_proc
-                else:  # nothing can interrupt the move: it runs in the controller, no process of its own
-                    result = yield from self._motion(env, bus, cmd.target_m)
-            elif isinstance(cmd, sts.Wait):
+                else:  # nothing can stop or interrupt the move: _motion without faults, inline
+                    dur = bus.start_motion(cmd.target_m, motor)  # (the bus is at now already)
+                    if dur > 0:
+                        yield env.timeout(dur)
+                        bus.finish_motion()
+                    result = bus.position_m
+            elif isinstance(cmd, Wait):
                 if cmd.duration_s > 0:
-                    if self.mission.active:
+                    if mission:
                         yield from self._wait_with_mission(env, bus, cmd.duration_s)
                     else:
                         yield env.timeout(cmd.duration_s)

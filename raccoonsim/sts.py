@@ -105,7 +105,7 @@ class _Base:
         self.last_measured_w = math.nan
 
     def _record(self, decision: str, measured_w: float = math.nan) -> None:
-        self.events.append(Decision(decision, self.state.value, self.position_m, measured_w, self.g_best_w,
+        self.events.append(Decision(decision, self.state._value_, self.position_m, measured_w, self.g_best_w,
                                     self.x_best_m, self.step_m, self.inertia))
 
     def _measure(self):
