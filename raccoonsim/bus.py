@@ -543,16 +543,17 @@ class PowerBus:
     #
     # The bound (``_fast_enter``). With no sun, the pack's terminal power is at most the
     # draw P of the loads, and while its terminal voltage stays above V = floor + margin
-    # (floor: the higher of the two converters' input floors) its current is below P / V, so
-    # after drawing energy E its SOC has fallen by at most E / (V Q) plus the self-discharge
-    # over the time elapsed (Q: the capacity, less the fade a day's throughput could cause).
+    # (floor: the higher of the two converters' input floors) its current is below P / V
+    # (Q below: the capacity, less the fade a day's throughput could cause).
     # Under a current I <= I_cap = P_cap / V the terminal voltage is at least
     # OCV(SOC) - I_cap R0 + sum_k min(v_k, -R_k I_cap) (an RC voltage relaxes toward -R_k I);
     # the lowest SOC where that is still >= V (and I_cap R_eff <= 0.4 OCV: far from the
-    # power maximum) is the floor lo the SOC may fall to. While the SOC stays above lo the
-    # terminal voltage stays above that bound at lo (V itself where the voltage sets lo, more
-    # where DEFER_MIN_SOC does), so E / (V Q) is counted with it. An interval whose draw
-    # exceeds P_cap (a move heavier than any seen) goes to the row-by-row path and P_cap is raised.
+    # power maximum) is the floor lo the SOC may fall to. At any SOC s above lo the terminal
+    # voltage is at least that bound at s, v_min(s) (>= V), so taking the SOC from s0 down to
+    # lo delivers at least E = 3600 Q integral_lo^s0 v_min(s) ds: the bound counts the energy
+    # drawn against E (and the self-discharge at v_min(s0), the most a unit of SOC can hold).
+    # An interval whose draw exceeds P_cap (a move heavier than any seen) goes to the
+    # row-by-row path and P_cap is raised.
 
     def _fast_try(self) -> bool:
         """Enter deferred integration if it is allowed and the bound leaves room (throttled)."""
@@ -592,12 +593,21 @@ class PowerBus:
             lo = hi
         throughput_day_ah = (bp.max_charge_current_a + i_cap) * 86400.0 / 3600.0
         q_ah = max(st.capacity_ah - 0.5 * bp.fade_per_full_cycle * throughput_day_ah, 1e-9)
-        # energy per unit SOC: while the SOC stays >= lo the terminal voltage stays >= v_lo (>= v_ok;
-        # above it where the SOC floor, not the voltage, sets lo), so the current is <= P / v_lo
-        v_lo = bat._ocv(lo, bp) - i_cap * bp.r0_ohm + rc_low
-        self._fast_q_j = max(v_lo, v_ok) * 3600.0 * q_ah
-        self._fast_sd_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH
-        self._fast_soc_room = st.soc - lo
+        # energy per unit SOC: at SOC s (>= lo) the terminal voltage is >= v_min(s) = OCV(s) -
+        # i_cap R0 + rc_low (>= v_ok), so drawing the SOC from s0 down to lo delivers at least
+        # E = 3600 Q integral_lo^s0 v_min(s) ds; the room is counted in SOC at that mean voltage
+        # (q_j = E / room). Self-discharge (taken as if it came first, off the top of the range,
+        # where v_min is highest) costs at most v_min(s0) per unit SOC: its rate is scaled by
+        # v_min(s0) / mean so that e / q_j + sd t < room still proves e + sd t v_min(s0) 3600 Q < E
+        room = st.soc - lo
+        shift = rc_low - i_cap * bp.r0_ohm
+        v_lo = bat._ocv(lo, bp) + shift
+        v_top = bat._ocv(st.soc, bp) + shift
+        v_mean = max(bat._ocv_integral(st.soc, bp) - bat._ocv_integral(lo, bp), 0.0) / room + shift
+        v_mean = max(v_mean, v_lo, v_ok)  # (the OCV table rises with SOC: the mean is >= v_lo)
+        self._fast_q_j = v_mean * 3600.0 * q_ah
+        self._fast_sd_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH * max(v_top / v_mean, 1.0)
+        self._fast_soc_room = room
         self._fast = True
         self._fast_t0 = self.t_s
         self._fast_x0 = self.position_at(self.t_s)
