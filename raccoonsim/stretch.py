@@ -161,20 +161,30 @@ def _table(p: BatteryParams) -> _Table:
 _RC_NEGLIGIBLE = 1e-20
 
 
-def _rc_path(i: np.ndarray, e: float, c: float, v0: float) -> np.ndarray:
-    """y_k = e y_{k-1} + c i_k with y_{-1} = v0: the RC voltage at the end of each step."""
+def _rc_plan(e: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
+    """The doubling scan's (shift, factors) for per-step factors ``e`` over n steps: they
+    depend on the step lengths only, so a stretch's passes compute them once."""
+    a = np.array(e, dtype=float)
+    a[0] = 0.0  # y_0 is complete
+    plan = []
+    shift = 1
+    while shift < n and a[shift:].max() > _RC_NEGLIGIBLE:
+        plan.append((shift, a[shift:].copy()))
+        a[shift:] = a[shift:] * a[:-shift]
+        shift *= 2
+    return plan
+
+
+def _rc_path(i: np.ndarray, e: float, c: float, v0: float, plan: list | None = None) -> np.ndarray:
+    """y_k = e y_{k-1} + c i_k with y_{-1} = v0: the RC voltage at the end of each step.
+    ``plan``: ``_rc_plan(e, i.size)`` if already computed (per-step factors only)."""
     if _lfilter is not None:
         return _lfilter(np.array([c]), np.array([1.0, -e]), i, zi=np.array([e * v0]))[0]
     if np.ndim(e) != 0:  # per-step factors: the same scan over the composed affine maps
         y = c * i
         y[0] += e[0] * v0
-        a = np.array(e, dtype=float)
-        a[0] = 0.0  # y_0 is complete
-        shift, n = 1, y.size
-        while shift < n and a[shift:].max() > _RC_NEGLIGIBLE:
-            y[shift:] = y[shift:] + a[shift:] * y[:-shift]
-            a[shift:] = a[shift:] * a[:-shift]
-            shift *= 2
+        for shift, a_s in (plan if plan is not None else _rc_plan(e, y.size)):
+            y[shift:] = y[shift:] + a_s * y[:-shift]
         return y
     y = c * i  # log-depth doubling scan (stable: 0 <= e < 1)
     y[0] += e * v0
@@ -361,6 +371,7 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
     s0 = st.soc
     i_cc, v_max = p.max_charge_current_a, p.v_max
     rho = sum(pr[1] * pr[5] for pr in pairs)  # sum R_k g_k: see _newton
+    plans: dict[tuple[int, int], list] = {}  # (pair, N) -> the RC scan's factors (per-step ones)
 
     def paths(i, N):
         """SOC path (N + 1), s + gain (N), capacity (N + 1 or None), 3600 Q per step,
@@ -386,7 +397,12 @@ def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: fl
         rc = []
         a = None
         for k, r, tau, e, om, g, half_c, ope in pairs:
-            v_end = _rc_path(i, e, r * om, st.v_rc[k])
+            plan = None
+            if np.ndim(e) != 0:
+                plan = plans.get((k, N))
+                if plan is None:
+                    plan = plans[(k, N)] = _rc_plan(e, N)
+            v_end = _rc_path(i, e, r * om, st.v_rc[k], plan)
             v_start = np.empty(N)
             v_start[0] = st.v_rc[k]
             v_start[1:] = v_end[:-1]
