@@ -176,9 +176,11 @@ def _read_one(sensor: Ina219, p: float, v: float, high_side: bool) -> float:
     if q.model == "ideal":
         return p
     v_bus = v - cur * q.shunt_ohm if high_side else v
-    rng = sensor.rng
-    n_sh = rng.normal(0.0, q.shunt_noise_v)
-    n_bus = rng.normal(0.0, q.bus_noise_v)
+    # normal(0, s) is 0 + s * standard_normal() in numpy's Generator (the same draw, the same
+    # number); the method without loc and scale costs half as much
+    z = sensor.rng.standard_normal
+    n_sh = 0.0 + q.shunt_noise_v * z()
+    n_bus = 0.0 + q.bus_noise_v * z()
     g = 1.0 + q.gain_error
     code_sh = round((g * cur * q.shunt_ohm + q.shunt_offset_v + n_sh) / SHUNT_LSB_V)  # half to even, as np.rint
     code_bus = round((g * v_bus + n_bus) / BUS_LSB_V)

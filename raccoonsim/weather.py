@@ -242,12 +242,14 @@ def sun_position(sc: Scenario, times: pd.DatetimeIndex) -> pd.DataFrame:
                                 temperature_c=sc.weather.air_temperature_c)
 
 
-def clear_sky(sc: Scenario, times: pd.DatetimeIndex, solpos: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Ineichen clear-sky ``ghi``, ``dni``, ``dhi`` at ``times``."""
+def clear_sky(sc: Scenario, times: pd.DatetimeIndex, solpos: pd.DataFrame | None = None,
+              dni_extra=None) -> pd.DataFrame:
+    """Ineichen clear-sky ``ghi``, ``dni``, ``dhi`` at ``times`` (``dni_extra``: pvlib's
+    ``get_extra_radiation(times)`` if already computed)."""
     loc = _location(sc)
     if solpos is None:
         solpos = sun_position(sc, times)
-    return loc.get_clearsky(times, model="ineichen", solar_position=solpos,
+    return loc.get_clearsky(times, model="ineichen", solar_position=solpos, dni_extra=dni_extra,
                             linke_turbidity=sc.weather.linke_turbidity)
 
 
@@ -296,7 +298,8 @@ class Sky:
         indices ``day_starts`` (the clouds are drawn a day at a time, seeded by the day)."""
         sc = self.sc
         sp = sun_position(sc, centres)
-        cs = clear_sky(sc, centres, sp)
+        extra = pvlib.irradiance.get_extra_radiation(centres)  # (once: the clear sky needs it too)
+        cs = clear_sky(sc, centres, sp, extra)
         zen = sp["apparent_zenith"].to_numpy(dtype=float)
         ghi_cs, dni_cs = cs["ghi"].to_numpy(dtype=float), cs["dni"].to_numpy(dtype=float)
         n = len(centres)
@@ -323,7 +326,7 @@ class Sky:
                 ghi = np.where(hit, forced * ghi_cs, ghi)
                 dni = np.where(hit, 0.0, dni)
                 dhi = np.where(hit, ghi, dhi)
-        dni_extra = np.asarray(pvlib.irradiance.get_extra_radiation(centres), dtype=float)
+        dni_extra = np.asarray(extra, dtype=float)
         return SunSky(times=centres, azimuth_deg=sp["azimuth"].to_numpy(dtype=float),
                       elevation_deg=sp["apparent_elevation"].to_numpy(dtype=float), zenith_deg=zen,
                       ghi_w_m2=ghi, dni_w_m2=dni, dhi_w_m2=dhi, dni_extra_w_m2=dni_extra,
