@@ -603,8 +603,11 @@ class PowerBus:
         shift = rc_low - i_cap * bp.r0_ohm
         v_lo = bat._ocv(lo, bp) + shift
         v_top = bat._ocv(st.soc, bp) + shift
-        v_mean = max(bat._ocv_integral(st.soc, bp) - bat._ocv_integral(lo, bp), 0.0) / room + shift
-        v_mean = max(v_mean, v_lo, v_ok)  # (the OCV table rises with SOC: the mean is >= v_lo)
+        v_mean = (max(bat._ocv_integral(st.soc, bp) - bat._ocv_integral(lo, bp), 0.0) / room + shift
+                  if room > 0.0 else v_lo)  # (no room: safe only at the SOC itself)
+        # (the OCV table rises with SOC: the mean lies in [v_lo, v_top]; clamped there against
+        # the round-off of a difference of integrals over a tiny room)
+        v_mean = max(min(v_mean, v_top), v_lo, v_ok)
         self._fast_q_j = v_mean * 3600.0 * q_ah
         self._fast_sd_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH * max(v_top / v_mean, 1.0)
         self._fast_soc_room = room
