@@ -679,8 +679,8 @@ class Policy(_Section):
     map_reach_s: float = _f(3600.0, "s", "assumption: a walk of the 30 m wire and back takes an hour",
                             "`shade_map`: how near in the time of day (either side) a past reading must be "
                             "for its position to count as known.", gt=0, le=86400)
-    map_hold_fraction: float = _f(0.9, "-", "assumption: a reading this close to the clear-sky ceiling leaves "
-                                  "little to find elsewhere",
+    map_hold_fraction: float = _f(0.75, "-", "tuned: 0.6, 0.75 and 0.9 tried on the default scenario's first 5 days, "
+                                  "0.75 kept after the four scenarios of docs/policies.md (in sample)",
                                   "`shade_map`: while exploring, hold one slot where a reading reaches this fraction "
                                   "of the clear-sky ceiling.", gt=0, le=2)
 
