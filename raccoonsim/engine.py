@@ -52,6 +52,7 @@ class Engine:
     """Wires the scenario's components into SimPy processes and runs them."""
 
     SUN_TABLE_S = 120.0  # spacing of the computed sun's table that shade_map's Clock reads [s]
+    MISSION_SUN_S = 600.0  # the mission's "next sun" is looked up on every 5th entry of it [s]
 
     def __init__(self, sc: Scenario, source: str | None = None):
         self.sc = sc
@@ -64,7 +65,7 @@ class Engine:
         self.motor = mot.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
         self.faults = FaultSchedule.from_scenario(sc)
         self.mission = MissionState.from_scenario(sc.mission, self.field.end_s)
-        self._sun_table: tuple[np.ndarray, np.ndarray] | None = None
+        self._sun_table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._controller_proc = None
         self._motion_proc = None
 
@@ -293,16 +294,25 @@ class Engine:
         ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
         return float(ms.duration_s), float(ms.mean_power_w) * float(ms.duration_s)
 
-    def _next_sun_s(self, t_s: float) -> float:
+    def _sun(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The computed sun every SUN_TABLE_S over the run and two days beyond (one call, kept):
+        (t_s, unwrapped azimuth [rad], apparent elevation [deg]), for the mission's "next sun"
+        and shade_map's Clock."""
         if self._sun_table is None:
             from . import solar
 
             site = self.sc.site
-            t = np.arange(0.0, self.field.end_s + 2 * 86400.0, 600.0)
-            times = pd.DatetimeIndex(self.field.start + pd.to_timedelta(t, unit="s"))
-            el = solar.solar_position(times, site.latitude_deg, site.longitude_deg, site.altitude_m)
-            self._sun_table = (t, el["apparent_elevation"].to_numpy(dtype=float))
-        return next_sun_s(*self._sun_table, t_s, self.sc.mission.sun_elevation_deg)
+            t = np.arange(0.0, self.field.end_s + 2 * 86400.0, self.SUN_TABLE_S)
+            sp = solar.solar_position(pd.DatetimeIndex(self.field.start + pd.to_timedelta(t, unit="s")),
+                                      site.latitude_deg, site.longitude_deg, site.altitude_m)
+            self._sun_table = (t, np.unwrap(np.radians(sp["azimuth"].to_numpy(dtype=float))),
+                               sp["apparent_elevation"].to_numpy(dtype=float))
+        return self._sun_table
+
+    def _next_sun_s(self, t_s: float) -> float:
+        t, _, el = self._sun()
+        k = int(round(self.MISSION_SUN_S / self.SUN_TABLE_S))  # the mission looks every 10 min
+        return next_sun_s(t[::k], el[::k], t_s, self.sc.mission.sun_elevation_deg)
 
     def _task(self, env: simpy.Environment, bus: PowerBus, task):
         m = self.sc.mission
@@ -366,17 +376,11 @@ class Engine:
 
     def _clock(self, env: simpy.Environment):
         """The clock and the computed sun, as a robot that knows its site would have them."""
-        from . import solar
         from .policies import Clock
 
-        site, start = self.sc.site, self.sc.start_timestamp()
-        # the sun every SUN_TABLE_S over the run (one call), interpolated linearly: a robot's
-        # firmware would tabulate it too; over 2 min the elevation's curvature is < 0.01 deg
-        t = np.arange(0.0, self.field.end_s + 2 * 86400.0, self.SUN_TABLE_S)
-        sp = solar.solar_position(pd.DatetimeIndex(start + pd.to_timedelta(t, unit="s")),
-                                  site.latitude_deg, site.longitude_deg, site.altitude_m)
-        az = np.unwrap(np.radians(sp["azimuth"].to_numpy(dtype=float)))
-        el = sp["apparent_elevation"].to_numpy(dtype=float)
+        # the tabulated sun, interpolated linearly: a robot's firmware would tabulate it too;
+        # over 2 min the elevation's curvature is < 0.01 deg
+        t, az, el = self._sun()
 
         def sun_deg(t_s: float) -> tuple[float, float]:
             u = min(max(float(t_s) / self.SUN_TABLE_S, 0.0), t.size - 1.000001)

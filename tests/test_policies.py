@@ -28,7 +28,9 @@ L = 30.0
 
 
 class TimedFake:
-    """Answers Measure with profile(x, t); a Move takes 60 s per metre (1 m/min); Wait advances t."""
+    """Answers Measure with profile(x, t); a Move takes 60 s per metre (1 m/min); Wait advances t.
+    ``energy_j``: the profile integrated along the robot's path (moves at their midpoint, waits
+    per minute), what it would have harvested."""
 
     def __init__(self, policy, profile):
         self.policy, self.profile = policy, profile
@@ -36,25 +38,40 @@ class TimedFake:
         self.x, self.t, self.reply = policy.position_m, 0.0, None
         self.log: list = []
         self.readings: list[tuple[float, float, float]] = []  # (t, x, p)
+        self.energy_j = 0.0
+
+    def _step(self):
+        cmd = self.gen.send(self.reply)
+        self.log.append(cmd)
+        if isinstance(cmd, sts.Measure):
+            self.reply = float(self.profile(self.x, self.t))
+            self.readings.append((self.t, self.x, self.reply))
+        elif isinstance(cmd, sts.Move):
+            dur = 60.0 * abs(cmd.target_m - self.x)
+            self.energy_j += dur * self.profile((self.x + cmd.target_m) / 2.0, self.t + dur / 2.0)
+            self.t += dur
+            self.x = self.reply = cmd.target_m
+        elif isinstance(cmd, sts.Wait):
+            n = max(1, int(cmd.duration_s // 60.0))
+            self.energy_j += sum(cmd.duration_s / n * self.profile(self.x, self.t + (k + 0.5) * cmd.duration_s / n)
+                                 for k in range(n))
+            self.t += cmd.duration_s
+            self.reply = None
+        return cmd
 
     def until_wait(self, duration_s: float, max_commands: int = 10_000) -> list:
         """Run until a Wait of ``duration_s``; return the commands up to and including it."""
         start = len(self.log)
         for _ in range(max_commands):
-            cmd = self.gen.send(self.reply)
-            self.log.append(cmd)
-            if isinstance(cmd, sts.Measure):
-                self.reply = float(self.profile(self.x, self.t))
-                self.readings.append((self.t, self.x, self.reply))
-            elif isinstance(cmd, sts.Move):
-                self.t += 60.0 * abs(cmd.target_m - self.x)
-                self.x = self.reply = cmd.target_m
-            elif isinstance(cmd, sts.Wait):
-                self.t += cmd.duration_s
-                self.reply = None
-                if cmd.duration_s == duration_s:
-                    return self.log[start:]
+            cmd = self._step()
+            if isinstance(cmd, sts.Wait) and cmd.duration_s == duration_s:
+                return self.log[start:]
         raise AssertionError(f"no Wait({duration_s}) came")
+
+    def run_until(self, t_end: float) -> None:
+        """Run until the clock reaches ``t_end``."""
+        while self.t < t_end:
+            self._step()
 
 
 def gaussian(peak, amp=0.9):
@@ -312,33 +329,6 @@ def _fleck_world():
     return sun_deg, peak_m, profile
 
 
-class _Driver:
-    """Runs a policy against profile(x, t): 60 s per metre moved, Waits advance the clock."""
-
-    def __init__(self, pol, profile):
-        self.pol, self.profile = pol, profile
-        self.gen = pol.run()
-        self.x, self.t, self.reply = pol.position_m, 0.0, None
-        self.energy_j = 0.0  # what the robot harvested: profile integrated along its path
-
-    def run_until(self, t_end: float) -> None:
-        while self.t < t_end:
-            cmd = self.gen.send(self.reply)
-            if isinstance(cmd, sts.Measure):
-                self.reply = float(self.profile(self.x, self.t))
-            elif isinstance(cmd, sts.Move):
-                dur = 60.0 * abs(cmd.target_m - self.x)
-                self.energy_j += dur * self.profile((self.x + cmd.target_m) / 2.0, self.t + dur / 2.0)
-                self.t += dur
-                self.x = self.reply = cmd.target_m
-            else:
-                n = max(1, int(cmd.duration_s // 60.0))
-                self.energy_j += sum(cmd.duration_s / n * self.profile(self.x, self.t + (k + 0.5) * cmd.duration_s / n)
-                                     for k in range(n))
-                self.t += cmd.duration_s
-                self.reply = None
-
-
 def _fleck_clock(box):
     from raccoonsim.policies import Clock
 
@@ -356,7 +346,7 @@ def test_shade_map_explores_the_first_day_then_follows_the_fleck_on_its_map():
     box = {}
     clock, peak_m, profile = _fleck_clock(box)
     pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=clock)
-    bot = box["bot"] = _Driver(pol, profile)
+    bot = box["bot"] = TimedFake(pol, profile)
     bot.run_until(DAY_S)
     explored_day1, plans_day1 = pol.explore_readings, pol.plans
     assert explored_day1 >= 100 and plans_day1 == 0  # day 1: no past day to plan on; it walks the wire
