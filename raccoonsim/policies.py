@@ -348,10 +348,12 @@ class ShadeMap(_Base):
     an earlier day within ``map_reach_s`` of this time of day, which is the case all of the
     first sunny day): walk
     the wire end to end and back, reading at every plan position; where a reading is within
-    ``map_hold_fraction`` of the clear-sky ceiling the robot holds one slot before walking on,
-    so a sunny spot found is used. The ceiling is the highest reading so far relative to
-    Haurwitz's clear-sky irradiance (:func:`clear_sky_ghi_w_m2`) at the sun's computed elevation,
-    times that irradiance now.
+    ``map_hold_fraction`` of the clear-sky ceiling the robot holds, re-reading every slot, as long as
+    it stays there and for at most ``map_hold_slots`` slots running, before walking on: a sunny spot
+    found is used, and the hold is short enough (30 min by default, within ``map_reach_s``) that
+    the walk's readings still cover every time of day. The ceiling is the highest reading so far
+    relative to Haurwitz's clear-sky irradiance (:func:`clear_sky_ghi_w_m2`) at the sun's computed
+    elevation, times that irradiance now.
 
     **Exploiting** (the map covers the coming hours): plan the rest of the day with
     :func:`plan_day`, the oracle's dynamic programme, on the map's prediction instead of the
@@ -361,7 +363,10 @@ class ShadeMap(_Base):
     least ``power_threshold_w``: a smaller miss is sensor noise in deep shade, not worth a
     search) falls back to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the
     re-initialised step; its readings join the map); after it, and after a reading above the
-    prediction by as much, replan. A reading at or below ``power_threshold_w`` while even the
+    prediction by as much, replan. While it holds, a sunlit reading whose ratio to the ceiling has
+    fallen ``map_probe_drop`` below the best since its last move (the fleck moving on, which a
+    stale map may not know) reads the neighbouring plan positions (:meth:`_probe`), the one the map
+    predicts better first, stays at the first that reads more, and replans. A reading at or below ``power_threshold_w`` while even the
     clear-sky ceiling is below four times that (night) sleeps ``check_period_s``; a reading as
     low in the shade of a sunny day does not. The ceiling's ratio is learnt only from sunlit
     readings (above four times ``power_threshold_w``); before the first, the ceiling counts as
@@ -471,14 +476,15 @@ class ShadeMap(_Base):
             elif isinstance(cmd, _sts.Measure) and reply is not None:
                 self.learn(self.position_m, float(reply))
 
-    def _explore_step(self, p_w: float, held: bool):
-        """One step of the walk: hold a slot at a near-ceiling reading (not twice running), else
-        walk on to the next plan position (reversing at the ends)."""
-        if not held and p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s()):
+    def _explore_step(self, p_w: float, held: int):
+        """One step of the walk: hold a slot at a near-ceiling reading (at most ``map_hold_slots``
+        running; ``held`` counts them), else walk on to the next plan position (reversing at the
+        ends). Returns the new count of slots held running."""
+        if held < self.p.map_hold_slots and p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s()):
             self.state = State.HOLD
             self._record("explore_hold", p_w)
             yield Wait(self.slot_s)
-            return True
+            return held + 1
         g = self._cell_index(self.position_m)
         here = round(self.position_m / self.spacing_m) if g is None else g
         nxt = here + self.direction
@@ -489,11 +495,36 @@ class ShadeMap(_Base):
         self._record("explore", p_w)
         yield from self._move(float(self.grid_m[nxt]))
         yield Wait(self.p.wait_s)
-        return False
+        return 0
+
+    def _probe(self, p_here: float, pred: np.ndarray):
+        """Read the neighbouring plan positions, the one the map predicts better first, and stay at
+        the first that reads more than here; back home if neither does. Returns (moved, the
+        reading where it stands)."""
+        g = self._cell_index(self.position_m)
+        if g is None:
+            return False, p_here
+        now = self.clock.now_s()
+        sides = [h for h in (g - 1, g + 1) if 0 <= h < self.grid_m.size]
+        sides.sort(key=lambda h: -self.expected_w(pred, now, float(self.grid_m[h])))
+        home = float(self.grid_m[g])
+        for h in sides:
+            self.state = State.SEARCH
+            self._record("probe", p_here)
+            yield from self._move(float(self.grid_m[h]))
+            yield Wait(self.p.wait_s)
+            q = yield from self._measure()
+            self.learn(self.position_m, q)
+            if q > p_here:
+                return True, q
+        yield from self._move(home)
+        yield Wait(self.p.wait_s)
+        return False, p_here
 
     def run(self) -> PolicyGen:
+        r_best = 0.0  # the best reading / ceiling since the last move
         plan, origin, pred, moves = None, 0.0, None, []
-        held = False
+        held = 0
         while True:
             p = yield from self._measure()
             now = self.clock.now_s()
@@ -523,6 +554,19 @@ class ShadeMap(_Base):
                 elif p > expected + tol:
                     self._record("map_exceeded", p)
                     plan = None
+            # a sunny reading falling behind the best since arriving (relative to the ceiling, so the
+            # sun's own decline does not count): the fleck may have moved on; read the neighbours
+            ceil = self.ceiling_w(now)
+            r = p / ceil if 0.0 < ceil < math.inf else 0.0
+            due = bool(moves) and origin + moves[0][0] <= now + self.slot_s
+            if (self.p.map_probe_drop > 0.0 and plan is not None and expected is not None and not due
+                    and p > 4.0 * self.p.power_threshold_w and r < (1.0 - self.p.map_probe_drop) * r_best):
+                moved, p = yield from self._probe(p, pred)
+                r = p / ceil
+                r_best = 0.0
+                if moved:
+                    plan = None  # the map has changed where the plan stood
+            r_best = max(r_best, r)
             if plan is None or now >= origin + 86400.0:
                 plan, origin, pred = self.plan_rest_of_day()
                 moves = list(plan.moves)
@@ -535,6 +579,7 @@ class ShadeMap(_Base):
                 self.state = State.MOVE
                 self.x_best_m = target
                 self._record("map_move", p)
+                r_best = 0.0
                 yield from self._move(target)
                 yield Wait(self.p.wait_s)
                 continue

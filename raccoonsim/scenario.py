@@ -681,8 +681,18 @@ class Policy(_Section):
                             "for its position to count as known.", gt=0, le=86400)
     map_hold_fraction: float = _f(0.75, "-", "tuned: 0.6, 0.75 and 0.9 tried on the default scenario's first 5 days, "
                                   "0.75 kept after the four scenarios of docs/policies.md (in sample)",
-                                  "`shade_map`: while exploring, hold one slot where a reading reaches this fraction "
-                                  "of the clear-sky ceiling.", gt=0, le=2)
+                                  "`shade_map`: while exploring, hold (a slot at a time, at most `map_hold_slots`) where a "
+                                  "reading reaches this fraction of the clear-sky ceiling.", gt=0, le=2)
+    map_hold_slots: int = _f(6, "-", "tuned: 1, 3, 6 and 12 tried on the four scenarios of docs/policies.md "
+                             "(in sample); 6 slots of 300 s stay within `map_reach_s`, so the walk's map still "
+                             "covers the day",
+                             "`shade_map`: while exploring, the most slots held running at a near-ceiling reading "
+                             "before walking on.", ge=1, le=1000)
+    map_probe_drop: float = _f(0.1, "-", "tuned: 0.05 and 0.1 tried on the four scenarios of docs/policies.md "
+                               "(in sample)",
+                               "`shade_map`: while following its plan, read the neighbouring plan positions when a "
+                               "sunlit reading, relative to the clear-sky ceiling, falls this far below the best "
+                               "since the last move (0: never).", ge=0, lt=1)
 
 
 # ---- faults injected into the simulated robot (section `faults`, a list) --------------------

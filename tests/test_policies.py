@@ -8,7 +8,6 @@ plan on a tiny field, valued by an independent scalar integration of the same mo
 
 from __future__ import annotations
 
-import itertools
 import math
 import subprocess
 import sys
@@ -455,3 +454,72 @@ def test_shade_map_replans_on_a_miss_but_ignores_one_below_the_sleep_threshold()
         assert isinstance(gen.send(None), sts.Measure)
         gen.send(reading)
         assert (pol.fallbacks == 1) is searched, (predicted, reading, pol.fallbacks)
+
+
+def _mapped_shade_map(box, **kw):
+    """A shade_map at 09:00 on day 2 whose map says 1.0 W everywhere all day (from yesterday)."""
+    pol = sts.make_policy(Policy(kind="shade_map", **kw), L, 10.0, clock=_sunny_clock(box, 40.0))
+    pol.val[:] = 1.0
+    pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
+    pol.day_of[:] = 0
+    pol.ratio = 1e-3
+    return pol
+
+
+def _hold_then(pol, box, readings):
+    """Start the policy, answer its first reading with 1.0 W (a plan: hold), then answer its next
+    readings with ``readings`` in turn; the commands in between, up to its next reading after."""
+    gen = pol.run()
+    gen.send(None)
+    cmd = gen.send(1.0)
+    assert isinstance(cmd, sts.Wait) and pol.plans == 1
+    cmds, todo = [], list(readings)
+    while True:
+        if isinstance(cmd, sts.Measure):
+            if not todo:
+                return cmds, pol
+            r = todo.pop(0)
+            cmds.append(("read", r))
+            cmd = gen.send(r)
+            continue
+        cmds.append(cmd)
+        box["t"] += getattr(cmd, "duration_s", 1.0)
+        cmd = gen.send(cmd.target_m if isinstance(cmd, sts.Move) else None)
+
+
+def test_shade_map_probes_its_neighbours_when_a_held_reading_falls_behind():
+    """Holding where the map says 1.0 W: a reading of 0.85 W misses by less than drop_fraction
+    (0.2, no search) but is 15 % below the best since arriving (more than map_probe_drop 0.1): it
+    reads a neighbour; one reading more stays there and replans; neither reading more goes home."""
+    moves = lambda cmds: [c.target_m for c in cmds if isinstance(c, sts.Move)]  # noqa: E731
+    box = {"t": 86400.0 + 9 * 3600.0}
+    cmds, pol = _hold_then(_mapped_shade_map(box), box, [0.85, 1.2])
+    assert pol.fallbacks == 0 and len(moves(cmds)) == 1 and abs(moves(cmds)[0] - 10.0) == pytest.approx(pol.spacing_m)
+    assert pol.position_m == moves(cmds)[0] and pol.plans == 2  # stayed at the better neighbour, replanned
+    box = {"t": 86400.0 + 9 * 3600.0}
+    cmds, pol = _hold_then(_mapped_shade_map(box), box, [0.85, 0.5, 0.6])
+    m = moves(cmds)
+    assert len(m) == 3 and sorted(m[:2]) == pytest.approx([10.0 - pol.spacing_m, 10.0 + pol.spacing_m]) and m[2] == 10.0
+    assert pol.position_m == 10.0 and pol.plans == 1  # both worse: home, the plan kept
+    for kw, reading in (({"map_probe_drop": 0.0}, 0.85), ({}, 0.95)):  # off, or a drop of only 5 %
+        box = {"t": 86400.0 + 9 * 3600.0}
+        cmds, pol = _hold_then(_mapped_shade_map(box, **kw), box, [reading])
+        assert moves(cmds) == [] and isinstance(cmds[-1], sts.Wait), (kw, reading, cmds)
+
+
+def test_shade_map_exploring_holds_a_sunny_spot_at_most_map_hold_slots():
+    for slots in (1, 3):
+        box = {"t": 9 * 3600.0}
+        pol = sts.make_policy(Policy(kind="shade_map", map_hold_slots=slots), L, 2.0, clock=_sunny_clock(box, 40.0))
+        gen = pol.run()
+        cmd = gen.send(None)
+        waits = 0
+        while True:  # every reading is the ceiling itself (the best so far): hold, until the cap
+            cmd = gen.send(1.0)
+            if isinstance(cmd, sts.Move):
+                break
+            assert cmd == sts.Wait(pol.slot_s)
+            waits += 1
+            box["t"] += cmd.duration_s
+            assert isinstance(gen.send(None), sts.Measure)
+        assert waits == slots and pol.explore_readings == slots + 1
