@@ -361,9 +361,11 @@ class ShadeMap(_Base):
     it, reading at every move's end and every ``map_slot_s`` while holding, each reading joining
     the map. A reading below the prediction by more than ``drop_fraction`` of it (and by at
     least ``power_threshold_w``: a smaller miss is sensor noise in deep shade, not worth a
-    search) falls back to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the
-    re-initialised step; its readings join the map); after it, and after a reading above the
-    prediction by as much, replan. While it holds, a sunlit reading whose ratio to the ceiling has
+    search) first reads the two neighbouring plan positions (:meth:`_probe`: the shade may have
+    moved a step since the map's reading) and, if the reading where that leaves it still misses,
+    falls back to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised
+    step; its readings join the map); after it, and after a reading above the prediction by as
+    much, replan. While it holds, a sunlit reading whose ratio to the ceiling has
     fallen ``map_probe_drop`` below the best since its last move (the fleck moving on, which a
     stale map may not know) reads the neighbouring plan positions (:meth:`_probe`), the one the map
     predicts better first, stays at the first that reads more, and replans. A reading at or below ``power_threshold_w`` while even the
@@ -544,12 +546,14 @@ class ShadeMap(_Base):
             if plan is not None and expected is not None:
                 tol = max(self.p.drop_fraction * expected, self.p.power_threshold_w)  # below the sleep
                 if p < expected - tol:  # threshold a miss is sensor noise, not worth a search
-                    self.fallbacks += 1
                     self._record("map_missed", p)
-                    self.searcher.position_m, self.searcher.events = self.position_m, self.events
-                    self.searcher.step_m = self.p.reinit_step_m
-                    self.state = State.SEARCH
-                    yield from self._delegate(self.searcher.search(p))
+                    _, p = yield from self._probe(p, pred)  # the shade moved a step, or the map is wrong here?
+                    if p < expected - tol:
+                        self.fallbacks += 1
+                        self.searcher.position_m, self.searcher.events = self.position_m, self.events
+                        self.searcher.step_m = self.p.reinit_step_m
+                        self.state = State.SEARCH
+                        yield from self._delegate(self.searcher.search(p))
                     plan = None
                 elif p > expected + tol:
                     self._record("map_exceeded", p)

@@ -436,47 +436,50 @@ def test_shade_map_explores_a_dark_first_morning_and_sleeps_at_night():
             assert cmd == sts.Wait(pol.p.check_period_s)
 
 
-def test_shade_map_replans_on_a_miss_but_ignores_one_below_the_sleep_threshold():
-    """A map that predicts 0.10 W everywhere at 09:00 from yesterday; a reading of 0.07 W misses by
-    30 % but by less than power_threshold_w (0.05 W): no search. 0.5 W where 1.0 W was predicted: search."""
-    for predicted, reading, searched in ((0.10, 0.07, False), (1.0, 0.5, True)):
+def test_shade_map_on_a_miss_reads_its_neighbours_then_searches_if_they_miss_too():
+    """A map that predicts the same power everywhere at 09:00 from yesterday. A reading of 0.07 W
+    where 0.10 W was predicted misses by 30 % but by less than power_threshold_w (0.05 W): no
+    search. 0.5 W where 1.0 W was: it reads the neighbours first; if one reads 0.9 W (within
+    drop_fraction) it stays there and replans without a search; if both read 0.5 W it starts the
+    paper's search."""
+    for predicted, readings, probed, searched in ((0.10, [0.07], False, False), (1.0, [0.5, 0.9], True, False),
+                                                  (1.0, [0.5, 0.5, 0.5], True, True)):
         box = {"t": 86400.0 + 9 * 3600.0}
-        pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, 40.0))
-        pol.val[:] = predicted
-        pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
-        pol.day_of[:] = 0
-        pol.ratio = 1e-3
-        gen = pol.run()
-        gen.send(None)
-        cmd = gen.send(predicted)  # the first reading matches: a plan, then a wait (nothing to gain by moving)
-        assert isinstance(cmd, sts.Wait) and pol.plans == 1
-        box["t"] += cmd.duration_s
-        assert isinstance(gen.send(None), sts.Measure)
-        gen.send(reading)
-        assert (pol.fallbacks == 1) is searched, (predicted, reading, pol.fallbacks)
+        pol = _mapped_shade_map(box, value_w=predicted)
+        cmds, pol = _hold_then(pol, box, readings, first_w=predicted)
+        decisions = [e.decision for e in pol.events]
+        assert ("probe" in decisions) is probed, (predicted, readings, decisions)
+        assert (pol.fallbacks == 1) is searched, (predicted, readings, pol.fallbacks)
+        assert ("map_missed" in decisions) is (predicted == 1.0)
+        if searched:
+            assert decisions[decisions.index("probe"):].count("probe") == 2 and pol.state == sts.State.SEARCH
+        elif probed:
+            assert pol.plans == 2 and pol.position_m != 10.0  # stayed at the neighbour, replanned
 
 
-def _mapped_shade_map(box, **kw):
-    """A shade_map at 09:00 on day 2 whose map says 1.0 W everywhere all day (from yesterday)."""
+def _mapped_shade_map(box, value_w=1.0, **kw):
+    """A shade_map at 09:00 on day 2, at 10 m, whose map says ``value_w`` everywhere all day (from
+    yesterday)."""
     pol = sts.make_policy(Policy(kind="shade_map", **kw), L, 10.0, clock=_sunny_clock(box, 40.0))
-    pol.val[:] = 1.0
+    pol.val[:] = value_w
     pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
     pol.day_of[:] = 0
     pol.ratio = 1e-3
     return pol
 
 
-def _hold_then(pol, box, readings):
-    """Start the policy, answer its first reading with 1.0 W (a plan: hold), then answer its next
-    readings with ``readings`` in turn; the commands in between, up to its next reading after."""
+def _hold_then(pol, box, readings, first_w=1.0):
+    """Start the policy, answer its first reading with ``first_w`` (as the map predicts: a plan,
+    hold), then answer its next readings with ``readings`` in turn; the commands in between, up
+    to its next reading after (or its first command of a search)."""
     gen = pol.run()
     gen.send(None)
-    cmd = gen.send(1.0)
+    cmd = gen.send(first_w)
     assert isinstance(cmd, sts.Wait) and pol.plans == 1
     cmds, todo = [], list(readings)
     while True:
-        if isinstance(cmd, sts.Measure):
-            if not todo:
+        if isinstance(cmd, sts.Measure) or pol.state == sts.State.SEARCH and pol.fallbacks:
+            if not todo or pol.fallbacks:
                 return cmds, pol
             r = todo.pop(0)
             cmds.append(("read", r))
