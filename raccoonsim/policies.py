@@ -345,8 +345,9 @@ class ShadeMap(_Base):
     position's readings (:func:`predict_map`).
 
     **Exploring** (while fewer than ``map_known_fraction`` of the positions hold a reading from
-    an earlier day within ``map_reach_s`` of this time of day, which is the case all of the
-    first sunny day): walk
+    an earlier day within ``map_reach_s`` of this time of day and none of those readings came
+    within ``map_hold_fraction`` of the clear-sky ceiling (:meth:`sunny_known`: nowhere can read
+    much more than such a spot), which is the case all of the first sunny day): walk
     the wire end to end and back, reading at every plan position; where a reading is within
     ``map_hold_fraction`` of the clear-sky ceiling the robot holds, re-reading every slot, as long as
     it stays there and for at most ``map_hold_slots`` slots running, before walking on: a sunny spot
@@ -396,6 +397,7 @@ class ShadeMap(_Base):
         self.val = np.full((self.n_slots, self.grid_m.size), np.nan)  # latest reading per cell [W]
         self.tod_of = np.zeros(self.val.shape)  # its time of day [s]
         self.day_of = np.full(self.val.shape, -1, dtype=int)  # the day of each cell's reading
+        self.sunny = np.zeros(self.val.shape, dtype=bool)  # was that reading near the clear-sky ceiling?
         self.ratio = 0.0  # highest reading / clear-sky GHI so far [W per W/m2]
         self.direction = 1 if self.position_m < self.length_m / 2.0 else -1
         self._costs: dict[tuple[float, float], tuple[float, float]] = {}
@@ -422,6 +424,8 @@ class ShadeMap(_Base):
         ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
         if ghi > 50.0 and p_w > 4.0 * self.p.power_threshold_w:  # a sunlit reading, the sun well up
             self.ratio = max(self.ratio, p_w / ghi)
+        if g is not None:
+            self.sunny[self._slot(now), g] = p_w >= self.p.map_hold_fraction * self.ratio * ghi > 0.0
 
     def known_fraction(self, t_s: float) -> float:
         """Fraction of plan positions holding a reading from an earlier day within map_reach_s of
@@ -431,6 +435,17 @@ class ShadeMap(_Base):
         rows = (s + np.arange(-k, k + 1)) % self.n_slots
         today = int(t_s // 86400.0)
         return float(((self.day_of[rows] >= 0) & (self.day_of[rows] < today)).any(axis=0).mean())
+
+    def sunny_known(self, t_s: float) -> bool:
+        """Whether an earlier day's reading within map_reach_s of this time of day, anywhere on the
+        wire, came within map_hold_fraction of the clear-sky ceiling: no position can read much
+        more, so the map is good enough to plan on however few positions it covers."""
+        s = self._slot(t_s)
+        k = max(1, math.ceil(self.p.map_reach_s / self.slot_s))
+        rows = (s + np.arange(-k, k + 1)) % self.n_slots
+        today = int(t_s // 86400.0)
+        d = self.day_of[rows]
+        return bool((self.sunny[rows] & (d >= 0) & (d < today)).any())
 
     def ceiling_w(self, t_s: float) -> float:
         """The clear-sky ceiling [W]: the best reading's ratio to Haurwitz's GHI, times that GHI
@@ -538,7 +553,7 @@ class ShadeMap(_Base):
                 plan, pred = None, None
                 yield Wait(self.p.check_period_s)
                 continue
-            if self.known_fraction(now) < self.p.map_known_fraction:
+            if self.known_fraction(now) < self.p.map_known_fraction and not self.sunny_known(now):
                 plan, pred = None, None
                 self.explore_readings += 1
                 held = yield from self._explore_step(p, held)

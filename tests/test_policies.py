@@ -526,3 +526,28 @@ def test_shade_map_exploring_holds_a_sunny_spot_at_most_map_hold_slots():
             box["t"] += cmd.duration_s
             assert isinstance(gen.send(None), sts.Measure)
         assert waits == slots and pol.explore_readings == slots + 1
+
+
+def test_shade_map_plans_where_yesterday_found_a_near_ceiling_spot_however_thin_the_map():
+    """Day 2, 09:00: yesterday read one position only (1 of the plan positions: far below
+    map_known_fraction). If that reading was near the clear-sky ceiling it plans on the map (and
+    goes there); if it was dim it explores (the walk)."""
+    for yesterday_w, plans in ((1.0, True), (0.1, False)):
+        box = {"t": 86400.0 + 9 * 3600.0}
+        pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, 40.0))
+        g, slot = 20, pol._slot(box["t"])
+        box["t"] -= 86400.0  # learn it yesterday, as the robot would
+        from raccoonsim.policies import clear_sky_ghi_w_m2
+
+        pol.ratio = 1.0 / float(clear_sky_ghi_w_m2(40.0))  # the ceiling is 1.0 W
+        pol.position_m = float(pol.grid_m[g])
+        pol.learn(pol.position_m, yesterday_w)
+        box["t"] += 86400.0
+        assert pol.known_fraction(box["t"]) < pol.p.map_known_fraction and bool(pol.sunny[slot, g]) is plans
+        pol.position_m = 2.0
+        gen = pol.run()
+        gen.send(None)
+        cmd = gen.send(0.05)  # in the shade at 2 m
+        assert (pol.plans == 1) is plans and (pol.explore_readings == 0) is plans, (yesterday_w, pol.plans)
+        if plans:  # towards it (the plan's moves are an epoch's travel at most)
+            assert isinstance(cmd, sts.Move) and 2.0 < cmd.target_m <= pol.grid_m[g], cmd
