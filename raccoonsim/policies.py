@@ -190,6 +190,14 @@ def plan_day(harvest_w: np.ndarray, step_s: float, dx_m: float, t0_s: float, t_e
     G = hold - energy[None]
     m_max = max(1, int(np.ceil(dur.max() / step_s - 1e-9)))
     lo = step_s * np.arange(m_max)
+    n_col = h.shape[1] - 1
+    h_flat = h.ravel()
+    # with epochs a whole number of rows apart, floor((tau_k + mid) / step) is the first epoch's
+    # row plus k times that number (up to round-off when t0 + mid falls within ~1e-12 of a row's
+    # edge, where either row is the midpoint rule's)
+    ratio = epoch_s / step_s
+    rows_per_epoch = t0_s >= 0.0 and abs(ratio - round(ratio)) < 1e-9
+    k_shift = (np.arange(K) * int(round(ratio)) * h.shape[1])[:, None, None]
     for i in range(n):
         d = dur[i]  # (n,): 0 for j == i, whose slices all get zero width
         hi = np.minimum(lo[None, :] + step_s, d[:, None])
@@ -197,10 +205,23 @@ def plan_day(harvest_w: np.ndarray, step_s: float, dx_m: float, t0_s: float, t_e
         mid = (lo[None, :] + hi) / 2.0
         frac = np.divide(mid, d[:, None], out=np.zeros_like(mid), where=d[:, None] > 0)
         x = P[i] + (P - P[i])[:, None] * np.clip(frac, 0.0, 1.0)
-        t_mid = tk[:, None, None] + mid[None]
-        rows = np.clip(np.floor(t_mid / step_s).astype(int), 0, n_rows - 1)
-        p_mid = _interp_cols(h, dx_m, rows, np.broadcast_to(x, rows.shape))
-        G[:, i, :] += (np.where(t_mid < t_end_s, p_mid, 0.0) * w[None]).sum(axis=2)
+        # the columns and weights of _interp_cols, per (j, slice): they do not depend on the epoch
+        u = np.clip(x / dx_m, 0.0, n_col)
+        c0 = np.minimum(np.floor(u).astype(int), max(n_col - 1, 0))
+        f = u - c0
+        c1 = np.minimum(c0 + 1, n_col)
+        if rows_per_epoch:  # the epochs a whole number of rows apart: a row is the first epoch's, shifted
+            idx0 = (np.floor((t0_s + mid) / step_s).astype(int) * h.shape[1] + c0)[None] + k_shift
+            p_mid = h_flat[idx0] * (1.0 - f) + h_flat[idx0 + (c1 - c0)] * f
+        else:
+            t_mid = tk[:, None, None] + mid[None]
+            base = np.clip(np.floor(t_mid / step_s).astype(int), 0, n_rows - 1) * h.shape[1]
+            p_mid = h_flat[base + c0] * (1.0 - f) + h_flat[base + c1] * f
+        late = tk + mid.max() >= t_end_s  # the epochs whose paths may run past the horizon
+        if late.any():
+            p_mid[late] = np.where(tk[late, None, None] + mid[None] < t_end_s, p_mid[late], 0.0)
+        p_mid *= w
+        G[:, i, :] += p_mid.sum(axis=2)
     V = np.zeros((K + int(off.max()) + 1, n))
     A = np.zeros((K, n), dtype=int)
     jj = np.broadcast_to(np.arange(n), (n, n))
