@@ -583,6 +583,7 @@ class ShadeMap(_Base):
                 tol = max(self.p.drop_fraction * expected, self.p.power_threshold_w)  # below the sleep
                 if p < expected - tol:  # threshold a miss is sensor noise, not worth a search
                     self._record("map_missed", p)
+                    r_best = 0.0  # it moves: the best since arriving starts again
                     _, p = yield from self._probe(p, pred)  # the shade moved a step, or the map is wrong here?
                     if p < expected - tol:
                         self.fallbacks += 1
