@@ -13,7 +13,7 @@ throughput/fade), so they can be solved together with numpy:
 * step-mean OCV over [SOC_k, SOC_k+1]: the exact mean of the piecewise-linear table, the
   scalar's own formula inside one segment, ``battery``'s segment-wise integral where a step
   crosses a knot;
-* RC voltages from the linear recursion v_{k+1} = e v_k + R (1 - e) I_k (``lfilter``);
+* RC voltages from the linear recursion v_{k+1} = e v_k + R (1 - e) I_k;
 * new currents from the quadratic of ``battery.step``; repeat until every current changes
   by <= 1e-13 relative (a fixed-point iteration over the whole stretch, each update
   corrected by a Newton step for the SOC coupling, see ``_newton``: 3-5 passes for 1000
@@ -48,18 +48,13 @@ not smooth: there the scalar step decides. Stopping early is always safe for the
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .battery import SECONDS_PER_MONTH, BatteryParams, BatteryState, StepResult
 from .battery import step as battery_step
-
-# A linear recursion is what scipy.signal.lfilter does, but importing scipy.signal costs
-# ~0.3 s and 20 MB per process and scipy is not a runtime dependency: the numpy scan below
-# (log-depth doubling) is used instead; tests compare the two.
-_lfilter = None
 
 _TOL = 1e-13  # relative tolerance on every current of the stretch
 _MAX_ITER = 80
@@ -154,101 +149,6 @@ def _table(p: BatteryParams) -> _Table:
             _TABLES.clear()
         t = _TABLES[id(p)] = _Table(p)
     return t
-
-
-#: the scan stops once what it would still add is this fraction of earlier values (far below
-#: round-off: a one-minute step of a 30 s RC pair has e = 0.14, so 5 doublings instead of 9)
-_RC_NEGLIGIBLE = 1e-20
-
-
-def _rc_plan(e: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
-    """The doubling scan's (shift, factors) for per-step factors ``e`` over n steps: they
-    depend on the step lengths only, so a stretch's passes compute them once."""
-    a = np.array(e, dtype=float)
-    a[0] = 0.0  # y_0 is complete
-    plan = []
-    shift = 1
-    while shift < n and a[shift:].max() > _RC_NEGLIGIBLE:
-        plan.append((shift, a[shift:].copy()))
-        a[shift:] = a[shift:] * a[:-shift]
-        shift *= 2
-    return plan
-
-
-def _rc_path(i: np.ndarray, e: float, c: float, v0: float, plan: list | None = None) -> np.ndarray:
-    """y_k = e y_{k-1} + c i_k with y_{-1} = v0: the RC voltage at the end of each step.
-    ``plan``: ``_rc_plan(e, i.size)`` if already computed (per-step factors only)."""
-    if _lfilter is not None:
-        return _lfilter(np.array([c]), np.array([1.0, -e]), i, zi=np.array([e * v0]))[0]
-    if np.ndim(e) != 0:  # per-step factors: the same scan over the composed affine maps
-        y = c * i
-        y[0] += e[0] * v0
-        for shift, a_s in (plan if plan is not None else _rc_plan(e, y.size)):
-            y[shift:] = y[shift:] + a_s * y[:-shift]
-        return y
-    y = c * i  # log-depth doubling scan (stable: 0 <= e < 1)
-    y[0] += e * v0
-    shift, ep = 1, e
-    n = y.size
-    while shift < n and ep > _RC_NEGLIGIBLE:
-        y[shift:] = y[shift:] + ep * y[:-shift]
-        shift *= 2
-        ep = ep * ep
-    return y
-
-
-def _ocv_at(t: _Table, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(segment index, OCV(s), integral_0^s OCV) for s in [0, 1], as ``_finish`` computes them."""
-    sk, vk = t.sk, t.vk
-    s = np.clip(s, sk[0], sk[-1])
-    k = np.searchsorted(sk, s, side="right") - 1
-    np.clip(k, 0, t.n - 2, out=k)
-    base = sk[k]
-    v0 = vk[k]
-    o = v0 + t.dv[k] * (s - base) / t.ds[k]
-    o[s <= sk[0]] = vk[0]
-    o[s >= sk[-1]] = vk[-1]
-    integral = t.cum[k] + 0.5 * (v0 + o) * (s - base)
-    return k, o, integral
-
-
-def _ocv_mean(t: _Table, s: np.ndarray, fast_mean) -> tuple[np.ndarray, np.ndarray]:
-    """(segment of the lower end, mean of OCV over [s_k, s_k+1]) for every step.
-
-    Inside one segment: the scalar step's own expression; where a step crosses a knot:
-    ``battery``'s segment-wise integral (called per step: crossings are few), or the same
-    integral vectorised when there are many. Ends outside [0, 1] (only in the discarded
-    part of a stretch, past a limit) are left to the linear formula.
-    """
-    s0, s1 = s[:-1], s[1:]
-    lo = np.minimum(s0, s1)
-    hi = np.maximum(s0, s1)
-    w = hi - lo
-    k = np.searchsorted(t.inner, lo, side="right")  # lo's segment, clipped to the table
-    base, v, dv, ds = t.seg.take(k, axis=1)
-    oa = v + dv * (lo - base) / ds
-    ob = v + dv * (hi - base) / ds
-    m = 0.5 * (oa + ob) * w / w
-    zero = w <= 0.0
-    if zero.any():
-        m[zero] = oa[zero]
-    cross = np.flatnonzero(hi >= t.sk.take(k + 1))
-    if cross.size:
-        cross = cross[(hi[cross] <= 1.0) & (lo[cross] >= 0.0)]
-    if cross.size <= 8:
-        for j in cross.tolist():
-            m[j] = fast_mean(float(s0[j]), float(s1[j]))
-    else:
-        sk, vk, cum, top = t.sk, t.vk, t.cum, t.n - 1
-        kl = k[cross]
-        l, h = lo[cross], hi[cross]
-        kh = np.clip(np.searchsorted(sk, h, side="right") - 1, 0, top)
-        kh2 = np.minimum(kh, top - 1)
-        o_h = vk[kh2] + t.dv[kh2] * (h - sk[kh2]) / t.ds[kh2]
-        part_hi = np.where(kh < top, 0.5 * (vk[kh] + o_h) * (h - sk[kh]), 0.0)
-        total = 0.5 * (oa[cross] + vk[kl + 1]) * (sk[kl + 1] - l) + (cum[kh] - cum[kl + 1]) + part_hi
-        m[cross] = total / w[cross]
-    return k, m
 
 
 def _empty(st: BatteryState, n: int, reason: str) -> StretchResult:
@@ -352,226 +252,288 @@ def _for_dt_array(fast, dt: np.ndarray):
     return tuple(pairs), b_sum, sd, fast._eta * dt
 
 
-def _cut(x, n: int):
-    """An array's first n steps; a scalar (the same for every step) as it is."""
-    return x if np.ndim(x) == 0 else x[:n]
-
-
-def _run(st: BatteryState, P: np.ndarray, dt: float, p: BatteryParams, floor: float) -> StretchResult:
+def _run(st: BatteryState, P: np.ndarray, dt, p: BatteryParams, floor) -> StretchResult:
+    """The iteration over the whole stretch (``_iterate``), from per-step arrays of the step
+    lengths, floors and the RC pairs' factors (constants broadcast)."""
     fast = p._fast
     t = _table(p)
     pairs, b_sum, sd, eta_dt = fast.for_dt(dt) if np.ndim(dt) == 0 else _for_dt_array(fast, dt)
-    n_req = P.size
-    eta = p.coulombic_efficiency
+    n = P.size
     r_eff = p.r0_ohm + b_sum
-    quadratic = not np.any(np.asarray(r_eff) <= 0.0)
-    q0 = st.capacity_ah
-    fade = p.fade_per_full_cycle
-    flag0 = st.charging_enabled
-    s0 = st.soc
-    i_cc, v_max = p.max_charge_current_a, p.v_max
-    rho = sum(pr[1] * pr[5] for pr in pairs)  # sum R_k g_k: see _newton
-    plans: dict[tuple[int, int], list] = {}  # (pair, N) -> the RC scan's factors (per-step ones)
-
-    def paths(i, N):
-        """SOC path (N + 1), s + gain (N), capacity (N + 1 or None), 3600 Q per step,
-        throughput (N + 1 or None), RC (start, end) paths, sum a_k per step (or None)."""
-        if fade > 0.0:
-            tp = np.empty(N + 1)
-            tp[0] = st.throughput_ah
-            tp[1:] = np.abs(i) * dt / 3600.0
-            np.cumsum(tp, out=tp)  # sequential: the scalar steps' order
-            q = np.empty(N + 1)
-            q[0] = q0
-            q[1:] = np.maximum(p.capacity_ah - 0.5 * fade * tp[1:], 0.0)
-            qc = 3600.0 * q[:-1]
-        else:
-            tp = q = None
-            qc = 3600.0 * q0
-        gain = np.where(i > 0.0, eta * i, i) * dt / qc
-        c = np.empty(2 * N + 1)
-        c[0] = s0
-        c[1::2] = gain
-        c[2::2] = -sd
-        np.cumsum(c, out=c)  # sequential: ((s0 + g0) - sd) + g1 ... as the scalar steps add
-        rc = []
-        a = None
-        for k, r, tau, e, om, g, half_c, ope in pairs:
-            plan = None
-            if np.ndim(e) != 0:
-                plan = plans.get((k, N))
-                if plan is None:
-                    plan = plans[(k, N)] = _rc_plan(e, N)
-            v_end = _rc_path(i, e, r * om, st.v_rc[k], plan)
-            v_start = np.empty(N)
-            v_start[0] = st.v_rc[k]
-            v_start[1:] = v_end[:-1]
-            rc.append((v_start, v_end))
-            a = v_start * g if a is None else a + v_start * g
-        return c[0::2], c[1::2], q, qc, tp, rc, a
-
-    def solve(ocv_eff, rp4, p2, Pn):
-        """The scalar step's current for each step's effective OCV, and sqrt(disc) (dI/dOCV = -I/that)."""
-        if quadratic:
-            root = np.sqrt(ocv_eff * ocv_eff + rp4)  # NaN where disc < 0: no root
-            den = ocv_eff + root
-            i = p2 / den
-            i[den <= 0.0] = np.nan
-            return i, root
-        i = np.where(ocv_eff > 0.0, Pn / ocv_eff, np.where(Pn == 0.0, 0.0, np.nan))
-        return i, ocv_eff
-
-    def violations(N, Pn, i, s, x, qc, q, ocv_eff, root, kseg):
-        """First step that is not smooth (or N) and why."""
-        r_eff_n, sd_n, eta_dt_n, floor_n, dt_n = (_cut(v, N) for v in (r_eff, sd, eta_dt, floor, dt))
-        bad = np.zeros(N, dtype=np.int8)
-        s, x, i, ocv_eff, root, kseg, Pn = s[:N + 1], x[:N], i[:N], ocv_eff[:N], root[:N], kseg[:N], Pn[:N]
-        if not np.isscalar(qc):
-            qc = qc[:N]
-        chg = Pn > 0.0
-        dis = Pn < 0.0
-        if chg.any():
-            if not flag0:
-                bad[chg] = 5  # "off" (or "enable", set below: the flag changes)
-            else:
-                tol_i = _EPS_I * np.abs(i)
-                bad[chg & (i_cc < i + tol_i)] = 1
-                if quadratic:  # CV binds iff the uncut step mean exceeds v_max
-                    bad[chg & (ocv_eff + i * r_eff_n > v_max - _EPS_V)] = 2
-                else:
-                    bad[chg & (ocv_eff >= v_max - _EPS_V)] = 2
-                i_full = (1.0 - s[:-1] + sd_n) * qc / eta_dt_n
-                bad[chg & ((i_full < i + tol_i) | (s[1:] > 1.0))] = 3
-        if dis.any():
-            bad[dis & (ocv_eff + i * r_eff_n < floor_n + _EPS_V)] = 6
-            # contraction of the scalar step's iteration, |dI/dOCV| |dOCV/dI|
-            kappa = np.abs(i) / root * 0.5 * t.slope[kseg] * dt_n / qc
-            bad[dis & ~(kappa <= _KAPPA_MAX)] = 9
-        bad[x < sd_n + _EPS_S] = 7
-        bad[~np.isfinite(i)] = 4
-        if q is not None:
-            bad[q[:N] <= 0.0] = 8
-        if not flag0:  # the flag turns on where OCV < v_max - recharge_drop at a step's start or end
-            _, o, _ = _ocv_at(t, s)
-            vr = fast.v_restart
-            bad[(o[:-1] < vr) | (o[1:] < vr)] = 10
-        nz = np.flatnonzero(bad)
-        if nz.size == 0:
-            return N, ""
-        j = int(nz[0])
-        return j, _REASONS[int(bad[j])]
-
-    # initial guess: OCV at the start plus the RC pairs' start values, for every step
-    a0 = 0.0
-    for pr in pairs:
-        a0 += st.v_rc[pr[0]] * pr[5]
-    N = n_req
-    rp4 = 4.0 * r_eff * P
-    p2 = 2.0 * P
-    i, _ = solve(np.full(N, fast.ocv(s0) + a0), rp4, p2, P)
-    i[~np.isfinite(i)] = 0.0
-    if N > 1:  # a predictor: the OCV where those currents take the SOC, the RC pairs at steady state
-        gain = np.where(i > 0.0, eta * i, i) * dt / (3600.0 * q0)
-        s_mid = s0 + (np.cumsum(gain) - 0.5 * gain)
-        guess, _ = solve(np.interp(s_mid, t.sk, t.vk) + rho * i, rp4, p2, P)
-        ok = np.isfinite(guess)
-        i[ok] = guess[ok]
-    truncated = False
-    it = 0
-    while True:
-        it += 1
-        s, x, q, qc, tp, rc, a = paths(i, N)
-        kseg, m = _ocv_mean(t, s, fast.ocv_mean)
-        ocv_eff = m if a is None else m + a
-        i_new, root = solve(ocv_eff, rp4, p2, P)
-        r = i_new - i
-        conv = np.abs(r) <= _TOL * np.abs(i_new)
-        frontier = N if conv.all() else int(np.argmin(conv))
-        if frontier >= N:
-            break
-        if frontier == 0:
-            if not math.isfinite(i_new[0]):
-                break
-        else:
-            K, _ = violations(frontier + 1, P, i_new, s, x, qc, q, ocv_eff, root, kseg)
-            if K < frontier or (K == frontier and not math.isfinite(i_new[K])):
-                break
-        if it >= _MAX_ITER:
-            break
-        if it == 2 and frontier + 1 < N:  # drop the tail past a provisional limit
-            K2, _ = violations(N, P, i_new, s, x, qc, q, ocv_eff, root, kseg)
-            n_new = min(N, K2 + 1 + max(16, K2 // 8))
-            if n_new < N:
-                N, truncated = n_new, True
-                sl = slice(0, N)
-                i, i_new, r, P, rp4, p2 = i[sl], i_new[sl], r[sl], P[sl], rp4[sl], p2[sl]
-                s, x, ocv_eff, root, kseg = s[:N + 1], x[sl], ocv_eff[sl], root[sl], kseg[sl]
-                qc = qc if q is None else qc[sl]
-                dt, sd, eta_dt, r_eff, floor, rho = (_cut(v, N) for v in (dt, sd, eta_dt, r_eff, floor, rho))
-                pairs = tuple(tuple(_cut(v, N) for v in pr) for pr in pairs)
-        i = _newton(i, i_new, r, root, t.slope[kseg], qc, dt, rho)
-    # outputs from the last pass, as the scalar step has them: the current from the last
-    # solve, the mean OCV and the paths from the iterate before it (equal to <= 1e-13)
-    K, reason = violations(N, P, i_new, s, x, qc, q, ocv_eff, root, kseg)
-    # the paths from the last currents (as the scalar steps advance the state); the mean
-    # OCV of each step stays the one the current was solved with, as in the scalar step
-    i_out = np.where(np.isfinite(i_new), i_new, 0.0)
-    s, x, q, qc, tp, rc, a = paths(i_out, N)
-    if frontier < K:
-        K, reason = frontier, "iteration"
-    if K == N and N < n_req:
-        reason = "truncated" if truncated else reason
-    k_stop = K
+    npr = len(pairs)
+    per = np.empty((7, n))  # dt, sd, eta dt, R_eff, floor, rho = sum R_k g_k (see _newton)
+    per[0], per[1], per[2], per[3], per[4] = dt, sd, eta_dt, r_eff, floor
+    per[5] = 0.0
+    pf = np.empty((5, npr, n))  # per pair: e, om, g, 1 + e, R om
+    for j, (_, r, _, e, om, g, _, ope) in enumerate(pairs):
+        per[5] += r * g
+        pf[0, j], pf[1, j], pf[2, j], pf[3, j], pf[4, j] = e, om, g, ope, r * om
+    pk = np.array([pr[0] for pr in pairs], dtype=np.int64)
+    pr, ptau, phalf = (np.array([pr[j] for pr in pairs], dtype=float) for j in (1, 2, 6))
+    quadratic = not np.any(per[3] <= 0.0)
+    (k_stop, code, it, soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc, loss_r0, loss_rc, loss_coul,
+     loss_self, loss_fade, v_rc, cap, thr) = _iterate(
+        P, per[0], per[1], per[2], per[3], per[4], per[5], pk, pr, ptau, phalf, pf[0], pf[1], pf[2], pf[3],
+        pf[4], st.soc, np.array(st.v_rc, dtype=float), st.capacity_ah, st.throughput_ah, st.charging_enabled,
+        fast.ocv(st.soc), p.coulombic_efficiency, p.fade_per_full_cycle, p.capacity_ah,
+        p.max_charge_current_a, p.v_max, fast.v_restart, p.r0_ohm, quadratic, t.sk, t.vk, t.dv, t.ds, t.cum,
+        t.slope)
+    reason = _REASONS.get(code, "")
     if k_stop == 0:
-        return _empty(st, n_req, reason)
-    ks = slice(0, k_stop)
-    dt, sd, r_eff = _cut(dt, k_stop), _cut(sd, k_stop), _cut(r_eff, k_stop)
-    i = i_new[ks]
-    m = m[ks]
-    Pk = P[ks]
-    v_mean = (m if a is None else m + a[ks]) + i * r_eff  # m + sum a_k + I R_eff
-    _, ocv_s, int_s = _ocv_at(t, s[:k_stop + 1])
-    if q is None:
-        q_start = q_end = q0
-        qc_k = 3600.0 * q0
-        cap = np.full(k_stop, q0)
-        thr = _seq_sum(st.throughput_ah, np.abs(i) * dt / 3600.0)
-        loss_fade = np.zeros(k_stop)
-    else:
-        q_start, q_end = q[:k_stop], q[1:k_stop + 1]
-        qc_k = qc[ks]
-        cap = q_end
-        thr = tp[1:k_stop + 1]
-        loss_fade = 3600.0 * (q_start - q_end) * int_s[1:]
-    e_stored = 3600.0 * (q_end * int_s[1:] - q_start * int_s[:-1])
-    v_rc_end = np.zeros((k_stop, 2))
-    e_rc = np.zeros(k_stop)
-    loss_rc = np.zeros(k_stop)
-    for (k, r, tau, e, om, g, half_c, ope), (v_a, v_b) in zip(pairs, rc):
-        om, ope = _cut(om, k_stop), _cut(ope, k_stop)
-        v0v = v_a[ks]
-        v1v = v_b[ks]
-        v_rc_end[:, k] = v1v
-        e_rc = e_rc + half_c * (v1v * v1v - v0v * v0v)
-        v_inf = i * r
-        d = v0v - v_inf
-        loss_rc = loss_rc + (v_inf * v_inf * dt + 2.0 * v_inf * d * tau * om + d * d * tau * 0.5 * om * ope) / r
-    loss_r0 = i * i * p.r0_ohm * dt
-    loss_coul = np.where(i > 0.0, (1.0 - eta) * i * m * dt, 0.0)
-    loss_self = qc_k * sd * m
-    loss_total = loss_r0 + loss_rc + loss_coul + loss_self + loss_fade
-    v_end = ocv_s[1:] + i * p.r0_ohm + v_rc_end[:, 0] + v_rc_end[:, 1]
-    soc = s[1:k_stop + 1].copy()
-    new = BatteryState(float(soc[-1]), (float(v_rc_end[-1, 0]), float(v_rc_end[-1, 1])), float(cap[-1]),
-                       float(thr[-1]), flag0)
-    return StretchResult(k_stop, n_req, new, reason, it, soc, i.copy(), Pk.copy(), v_mean, v_end, loss_total / dt,
-                         Pk * dt, e_stored, e_rc, loss_r0, loss_rc, loss_coul, loss_self, loss_fade,
-                         v_rc_end, np.array(cap, dtype=float), np.array(thr, dtype=float),
+        return _empty(st, n, reason)
+    new = BatteryState(float(soc[-1]), (float(v_rc[-1, 0]), float(v_rc[-1, 1])), float(cap[-1]),
+                       float(thr[-1]), st.charging_enabled)
+    return StretchResult(k_stop, n, new, reason, it, soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc,
+                         loss_r0, loss_rc, loss_coul, loss_self, loss_fade, v_rc, cap, thr,
                          np.zeros(k_stop, bool), np.ones(k_stop, bool))
 
 
-def _newton(i, i_new, r, root, slope, qc, dt, rho):
-    """The next iterate: the Picard update plus a Newton correction for the SOC coupling.
+def _rc_path(i, e, c, v0: float) -> np.ndarray:
+    """y_k = e_k y_{k-1} + c_k i_k with y_{-1} = v0 (``e``, ``c``: per step or constants): the
+    RC voltage at the end of each step, by the kernel's scan (for tests)."""
+    i = np.ascontiguousarray(i, dtype=float)
+    e, c = (np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), i.shape)) for v in (e, c))
+    vs, ve = np.empty(i.size), np.empty(i.size)
+    _rc_scan(i, e, c, float(v0), vs, ve, i.size)
+    return ve
+
+
+# ---- the jitted iteration -------------------------------------------------------------------
+# Why numba here: three sessions of numpy on this solver (issue 5) left the warm 365-day run at
+# 1.8-1.95 x the pvlib baseline against a target of 1.5, with the flushes' passes of ~150
+# numpy calls on arrays of ~1,000 (dispatch, not arithmetic) ~27 % of the run. The issue
+# allows numba where numpy cannot reach the target, with ``cache=True`` (the compile is paid
+# once per install; the cached load counts in the end-to-end figures). The kernels below are
+# the numpy code's equations written as loops, in the same order of operations where that
+# order was sequential (the SOC's running sum, the throughput, the cumulative products), so
+# results agree with it to round-off. ``error_model="numpy"``: a division by zero gives inf or
+# NaN (as numpy's) instead of raising; ``fastmath`` stays off (it would reorder the sums).
+_JIT = dict(cache=True, error_model="numpy", nogil=True)
+
+
+@numba.njit(**_JIT)
+def _bisect_right(sk, s):
+    """bisect.bisect_right(sk, s): the number of knots <= s (0 for NaN)."""
+    lo, hi = 0, sk.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if s < sk[mid]:
+            hi = mid
+        elif sk[mid] <= s:
+            lo = mid + 1
+        else:  # NaN
+            return 0
+    return lo
+
+
+@numba.njit(**_JIT)
+def _ocv(sk, vk, dv, ds, s):
+    """``battery._Fast.ocv``: the table interpolated, constant beyond its ends."""
+    if s <= sk[0]:
+        return vk[0]
+    if s >= sk[-1]:
+        return vk[-1]
+    k = _bisect_right(sk, s) - 1
+    return vk[k] + dv[k] * (s - sk[k]) / ds[k]
+
+
+@numba.njit(**_JIT)
+def _ocv_mean_seg(sk, vk, dv, ds, s0, s1):
+    """``battery._Fast.ocv_mean``: the mean of OCV over [s0, s1], segment by segment."""
+    n = sk.size
+    lo, hi = (s0, s1) if s0 <= s1 else (s1, s0)
+    w = hi - lo
+    if w <= 0.0:
+        return _ocv(sk, vk, dv, ds, lo)
+    k = _bisect_right(sk, lo)
+    if 0 < k < n and hi < sk[k]:
+        j = k - 1
+        oa = vk[0] if lo <= sk[0] else vk[j] + dv[j] * (lo - sk[j]) / ds[j]
+        ob = vk[j] + dv[j] * (hi - sk[j]) / ds[j]
+        return (0.0 + 0.5 * (oa + ob) * w) / w
+    total = 0.0
+    a = lo
+    if a < hi:
+        oa = _ocv(sk, vk, dv, ds, a)
+        while True:
+            k = _bisect_right(sk, a)
+            if k >= n:
+                b = hi
+            else:
+                b = sk[k]
+                if not b < hi:
+                    b = hi
+            ob = _ocv(sk, vk, dv, ds, b)
+            total += 0.5 * (oa + ob) * (b - a)
+            a, oa = b, ob
+            if not a < hi:
+                break
+    return total / w
+
+
+@numba.njit(**_JIT)
+def _ocv_at(sk, vk, dv, ds, cum, s):
+    """(OCV(s), integral_0^s OCV) for s clamped to the table, as ``battery._finish`` has them."""
+    n = sk.size
+    if s < sk[0]:
+        s = sk[0]
+    if s > sk[-1]:
+        s = sk[-1]
+    k = _bisect_right(sk, s) - 1
+    if s != s:
+        k = n - 2
+    if k < 0:
+        k = 0
+    elif k > n - 2:
+        k = n - 2
+    if s <= sk[0]:
+        o = vk[0]
+    elif s >= sk[-1]:
+        o = vk[-1]
+    else:
+        o = vk[k] + dv[k] * (s - sk[k]) / ds[k]
+    return o, cum[k] + 0.5 * (vk[k] + o) * (s - sk[k])
+
+
+@numba.njit(**_JIT)
+def _rc_scan(i, e, c, v0, vs, ve, N):
+    """y_k = c_k i_k + e_k y_{k-1} with y_{-1} = v0 over the first N steps: the RC voltage at
+    the start (``vs``) and the end (``ve``) of each step."""
+    y = v0
+    for k in range(N):
+        vs[k] = y
+        y = c[k] * i[k] + e[k] * y
+        ve[k] = y
+
+
+@numba.njit(**_JIT)
+def _solve(quadratic, o, rp4, p2, pw):
+    """The scalar step's current for the effective OCV ``o``, and sqrt(disc) (dI/dOCV = -I/that)."""
+    if quadratic:
+        root = np.sqrt(o * o + rp4)  # NaN where disc < 0: no root
+        den = o + root
+        i = p2 / den
+        if den <= 0.0:
+            i = np.nan
+        return i, root
+    if o > 0.0:
+        return pw / o, o
+    return (0.0 if pw == 0.0 else np.nan), o
+
+
+@numba.njit(**_JIT)
+def _paths(i, N, s0, q0, tp0, v_rc0, eta, fade, cap_ah, dt, sd, pk, pe, pc, pg,
+           s, x, q, qc, tp, vs, ve, a):
+    """SOC path s (N + 1), s + gain x (N), capacity q (N + 1), 3600 Q per step qc,
+    throughput tp (N + 1), RC (start, end) paths vs, ve (pair, N), sum v_start g a (N)."""
+    s[0] = s0
+    if fade > 0.0:
+        tp[0] = tp0
+        q[0] = q0
+        for k in range(N):
+            tp[k + 1] = tp[k] + abs(i[k]) * dt[k] / 3600.0  # sequential: the scalar steps' order
+            q[k + 1] = max(cap_ah - 0.5 * fade * tp[k + 1], 0.0)
+            qc[k] = 3600.0 * q[k]
+    else:
+        for k in range(N):
+            qc[k] = 3600.0 * q0
+    for k in range(N):
+        ik = i[k]
+        gain = (eta * ik if ik > 0.0 else ik) * dt[k] / qc[k]
+        x[k] = s[k] + gain  # ((s0 + g0) - sd) + g1 ... as the scalar steps add
+        s[k + 1] = x[k] - sd[k]
+    for j in range(pk.size):
+        _rc_scan(i, pe[j], pc[j], v_rc0[pk[j]], vs[j], ve[j], N)
+    for k in range(N):
+        acc = 0.0
+        for j in range(pk.size):
+            acc = vs[j, k] * pg[j, k] if j == 0 else acc + vs[j, k] * pg[j, k]
+        a[k] = acc
+
+
+@numba.njit(**_JIT)
+def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
+    """(segment of the lower end, mean of OCV over [s_k, s_k+1]) for every step: inside one
+    segment the scalar step's own expression, across a knot ``battery``'s segment-wise
+    integral. Ends outside [0, 1] (only in the discarded part of a stretch, past a limit) are
+    left to the linear formula."""
+    n = sk.size
+    for k in range(N):
+        s_a, s_b = s[k], s[k + 1]
+        lo = min(s_a, s_b)
+        hi = max(s_a, s_b)
+        if s_a != s_a or s_b != s_b:
+            lo = hi = np.nan
+        w = hi - lo
+        g = _bisect_right(sk, lo) - 1  # lo's segment, clipped to the table
+        if lo != lo:
+            g = n - 2
+        if g < 0:
+            g = 0
+        elif g > n - 2:
+            g = n - 2
+        kseg[k] = g
+        oa = vk[g] + dv[g] * (lo - sk[g]) / ds[g]
+        ob = vk[g] + dv[g] * (hi - sk[g]) / ds[g]
+        if hi >= sk[g + 1] and hi <= 1.0 and lo >= 0.0:  # a step across a knot
+            m[k] = _ocv_mean_seg(sk, vk, dv, ds, s_a, s_b)
+        elif w <= 0.0:
+            m[k] = oa
+        else:
+            m[k] = 0.5 * (oa + ob) * w / w
+
+
+@numba.njit(**_JIT)
+def _violations(N, P, i, s, x, qc, q, fade, ocv_eff, root, kseg, r_eff, sd, eta_dt, floor, dt,
+                flag0, quadratic, i_cc, v_max, v_restart, sk, vk, dv, ds, cum, slope):
+    """The first step in [0, N) that is not smooth (or N) and why (a ``_REASONS`` code, 0:
+    none). Per step the last test that fails sets the code, as the numpy masks did."""
+    for k in range(N):
+        bad = 0
+        pw = P[k]
+        ik = i[k]
+        if pw > 0.0:
+            if not flag0:
+                bad = 5  # "off" (or "enable", set below: the flag changes)
+            else:
+                tol_i = _EPS_I * abs(ik)
+                if i_cc < ik + tol_i:
+                    bad = 1
+                if quadratic:  # CV binds iff the uncut step mean exceeds v_max
+                    if ocv_eff[k] + ik * r_eff[k] > v_max - _EPS_V:
+                        bad = 2
+                elif ocv_eff[k] >= v_max - _EPS_V:
+                    bad = 2
+                i_full = (1.0 - s[k] + sd[k]) * qc[k] / eta_dt[k]
+                if i_full < ik + tol_i or s[k + 1] > 1.0:
+                    bad = 3
+        elif pw < 0.0:
+            if ocv_eff[k] + ik * r_eff[k] < floor[k] + _EPS_V:
+                bad = 6
+            # contraction of the scalar step's iteration, |dI/dOCV| |dOCV/dI|
+            kappa = abs(ik) / root[k] * 0.5 * slope[kseg[k]] * dt[k] / qc[k]
+            if not kappa <= _KAPPA_MAX:
+                bad = 9
+        if x[k] < sd[k] + _EPS_S:
+            bad = 7
+        if not np.isfinite(ik):
+            bad = 4
+        if fade > 0.0 and q[k] <= 0.0:
+            bad = 8
+        if not flag0:  # the flag turns on where OCV < v_max - recharge_drop at a step's start or end
+            o0, _ = _ocv_at(sk, vk, dv, ds, cum, s[k])
+            o1, _ = _ocv_at(sk, vk, dv, ds, cum, s[k + 1])
+            if o0 < v_restart or o1 < v_restart:
+                bad = 10
+        if bad:
+            return k, bad
+    return N, 0
+
+
+@numba.njit(**_JIT)
+def _newton(N, i, i_new, r, root, kseg, slope, qc, dt, rho, out):
+    """The next iterate (into ``out``): the Picard update plus a Newton correction for the
+    SOC coupling.
 
     With e = I* - I and E_k = sum_{j<k} gamma_j e_j (the SOC error at step k's start),
     linearising I_k = F(OCV_eff_k) gives e_k = alpha_k (r_k + beta_k E_k) with
@@ -581,49 +543,216 @@ def _newton(i, i_new, r, root, slope, qc, dt, rho):
     E_{k+1} = lambda_k E_k + mu_k, solved by cumulative products. Falls back to the plain
     update if that misbehaves.
     """
-    ok = np.isfinite(i_new)
-    n = i.size
-    out = None
-    if not ok.all():
-        n = int(np.argmin(ok))
-        out = i_new.copy()
-        out[n:] = 0.0
-        if n == 0:
-            return out
-    d = -i_new[:n] / root[:n]  # dI/dOCV_eff (quadratic: -I / sqrt(disc); linear: -I / OCV_eff)
-    gamma = _cut(dt, n) / (qc if np.isscalar(qc) else qc[:n])
-    rho = _cut(rho, n)
-    beta = d * slope[:n]
-    alpha = 1.0 / (1.0 - (0.5 * gamma) * beta - rho * d)
-    ab = alpha * beta
-    lam = 1.0 + gamma * ab
-    rn = r[:n]
-    mu = gamma * alpha * rn
-    lc = np.cumprod(lam)
-    ec = lc * np.cumsum(mu / lc)  # E_{k+1}
-    e_start = np.empty(n)
-    e_start[0] = 0.0
-    e_start[1:] = ec[:-1]
-    nxt = i[:n] + alpha * rn + ab * e_start
-    if not (1e-150 < lc.min() and lc.max() < 1e150) or not np.isfinite(nxt[-1]):
-        nxt = i_new[:n]
-    if out is None:
-        return nxt
-    out[:n] = nxt
-    return out
+    n = N
+    for k in range(N):
+        if not np.isfinite(i_new[k]):
+            n = k
+            break
+    for k in range(n, N):
+        out[k] = 0.0
+    if n == 0:
+        return
+    lc = 1.0
+    acc = 0.0
+    e_start = 0.0
+    lc_ok = True
+    for k in range(n):
+        d = -i_new[k] / root[k]  # dI/dOCV_eff (quadratic: -I / sqrt(disc); linear: -I / OCV_eff)
+        gamma = dt[k] / qc[k]
+        beta = d * slope[kseg[k]]
+        alpha = 1.0 / (1.0 - (0.5 * gamma) * beta - rho[k] * d)
+        ab = alpha * beta
+        lam = 1.0 + gamma * ab
+        rk = r[k]
+        mu = gamma * alpha * rk
+        lc = lc * lam  # cumulative product
+        if not (1e-150 < lc and lc < 1e150):
+            lc_ok = False
+        acc = acc + mu / lc  # cumulative sum
+        out[k] = i[k] + alpha * rk + ab * e_start
+        e_start = lc * acc  # E_{k+1}
+    if not lc_ok or not np.isfinite(out[n - 1]):
+        for k in range(n):
+            out[k] = i_new[k]
 
 
-def _seq_sum(x0: float, d: np.ndarray) -> np.ndarray:
-    """x0 + d_0, (x0 + d_0) + d_1, ...: the running sum in the scalar steps' order."""
-    c = np.empty(d.size + 1)
-    c[0] = x0
-    c[1:] = d
-    np.cumsum(c, out=c)
-    return c[1:]
+@numba.njit(**_JIT)
+def _iterate(P, dt, sd, eta_dt, r_eff, floor, rho, pk, pr, ptau, phalf, pe, pom, pg, pope, pc,
+             s0, v_rc0, q0, tp0, flag0, ocv_s0, eta, fade, cap_ah, i_cc, v_max, v_restart, r0,
+             quadratic, sk, vk, dv, ds, cum, slope):
+    """The stretch's iteration and its outputs (see ``_run``): returns (k_stop, reason code,
+    iterations, soc, current, power, step-mean voltage, end voltage, loss [W], e_terminal, e_stored, e_rc,
+    loss_r0, loss_rc, loss_coulombic, loss_self_discharge, loss_fade, v_rc (k_stop, 2),
+    capacity, throughput)."""
+    n_req = P.size
+    npr = pk.size
+    N = n_req
+    rp4 = np.empty(N)
+    p2 = np.empty(N)
+    for k in range(N):
+        rp4[k] = 4.0 * r_eff[k] * P[k]
+        p2[k] = 2.0 * P[k]
+    # initial guess: OCV at the start plus the RC pairs' start values, for every step
+    i = np.empty(N)
+    for k in range(N):
+        a0 = 0.0
+        for j in range(npr):
+            a0 += v_rc0[pk[j]] * pg[j, k]
+        ik, _ = _solve(quadratic, ocv_s0 + a0, rp4[k], p2[k], P[k])
+        i[k] = ik if np.isfinite(ik) else 0.0
+    if N > 1:  # a predictor: the OCV where those currents take the SOC, the RC pairs at steady state
+        cs = 0.0
+        for k in range(N):
+            ik = i[k]
+            gain = (eta * ik if ik > 0.0 else ik) * dt[k] / (3600.0 * q0)
+            cs = cs + gain
+            s_mid = s0 + (cs - 0.5 * gain)
+            if s_mid <= sk[0]:
+                o = vk[0]
+            elif s_mid >= sk[-1]:
+                o = vk[-1]
+            else:
+                g = _bisect_right(sk, s_mid) - 1
+                o = (vk[g + 1] - vk[g]) / (sk[g + 1] - sk[g]) * (s_mid - sk[g]) + vk[g]  # np.interp's form
+            guess, _ = _solve(quadratic, o + rho[k] * ik, rp4[k], p2[k], P[k])
+            if np.isfinite(guess):
+                i[k] = guess
+    s = np.empty(N + 1)
+    x = np.empty(N)
+    q = np.empty(N + 1)
+    qc = np.empty(N)
+    tp = np.empty(N + 1)
+    vs = np.empty((npr, N))
+    ve = np.empty((npr, N))
+    a = np.zeros(N)
+    kseg = np.empty(N, np.int64)
+    m = np.empty(N)
+    ocv_eff = np.empty(N)
+    i_new = np.empty(N)
+    root = np.empty(N)
+    r = np.empty(N)
+    nxt = np.empty(N)
+    truncated = False
+    it = 0
+    frontier = 0
+    while True:
+        it += 1
+        _paths(i, N, s0, q0, tp0, v_rc0, eta, fade, cap_ah, dt, sd, pk, pe, pc, pg, s, x, q, qc, tp, vs, ve, a)
+        _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m)
+        frontier = N
+        for k in range(N):
+            o = m[k] + a[k] if npr else m[k]
+            ocv_eff[k] = o
+            ik, rt = _solve(quadratic, o, rp4[k], p2[k], P[k])
+            i_new[k] = ik
+            root[k] = rt
+            r[k] = ik - i[k]
+            if frontier == N and not abs(r[k]) <= _TOL * abs(ik):
+                frontier = k
+        if frontier >= N:
+            break
+        if frontier == 0:
+            if not np.isfinite(i_new[0]):
+                break
+        else:
+            K, _ = _violations(frontier + 1, P, i_new, s, x, qc, q, fade, ocv_eff, root, kseg, r_eff, sd, eta_dt,
+                               floor, dt, flag0, quadratic, i_cc, v_max, v_restart, sk, vk, dv, ds, cum, slope)
+            if K < frontier or (K == frontier and not np.isfinite(i_new[K])):
+                break
+        if it >= _MAX_ITER:
+            break
+        if it == 2 and frontier + 1 < N:  # drop the tail past a provisional limit
+            K2, _ = _violations(N, P, i_new, s, x, qc, q, fade, ocv_eff, root, kseg, r_eff, sd, eta_dt,
+                                floor, dt, flag0, quadratic, i_cc, v_max, v_restart, sk, vk, dv, ds, cum, slope)
+            n_new = min(N, K2 + 1 + max(16, K2 // 8))
+            if n_new < N:
+                N, truncated = n_new, True
+        _newton(N, i, i_new, r, root, kseg, slope, qc, dt, rho, nxt)
+        i, nxt = nxt, i
+    # outputs from the last pass, as the scalar step has them: the current from the last
+    # solve, the mean OCV and the paths from the iterate before it (equal to <= 1e-13)
+    K, code = _violations(N, P, i_new, s, x, qc, q, fade, ocv_eff, root, kseg, r_eff, sd, eta_dt,
+                          floor, dt, flag0, quadratic, i_cc, v_max, v_restart, sk, vk, dv, ds, cum, slope)
+    # the paths from the last currents (as the scalar steps advance the state); the mean
+    # OCV of each step stays the one the current was solved with, as in the scalar step
+    for k in range(N):
+        nxt[k] = i_new[k] if np.isfinite(i_new[k]) else 0.0
+    _paths(nxt, N, s0, q0, tp0, v_rc0, eta, fade, cap_ah, dt, sd, pk, pe, pc, pg, s, x, q, qc, tp, vs, ve, a)
+    if frontier < K:
+        K, code = frontier, 11  # "iteration"
+    if K == N and N < n_req and truncated:
+        code = 12  # "truncated"
+    ks = K
+    soc = np.empty(ks)
+    cur = np.empty(ks)
+    v_mean = np.empty(ks)
+    v_end = np.empty(ks)
+    loss_w = np.empty(ks)
+    pw = np.empty(ks)
+    e_term = np.empty(ks)
+    e_stored = np.empty(ks)
+    e_rc = np.zeros(ks)
+    loss_r0 = np.empty(ks)
+    loss_rc = np.zeros(ks)
+    loss_coul = np.empty(ks)
+    loss_self = np.empty(ks)
+    loss_fade = np.empty(ks)
+    v_rc_end = np.zeros((ks, 2))
+    cap = np.empty(ks)
+    thr = np.empty(ks)
+    _, int_a = _ocv_at(sk, vk, dv, ds, cum, s[0])
+    th = tp0
+    for k in range(ks):
+        ik = i_new[k]
+        mk = m[k]
+        dtk = dt[k]
+        cur[k] = ik
+        pw[k] = P[k]
+        e_term[k] = P[k] * dtk
+        v_mean[k] = (mk + a[k] if npr else mk) + ik * r_eff[k]  # m + sum a_k + I R_eff
+        o_b, int_b = _ocv_at(sk, vk, dv, ds, cum, s[k + 1])
+        if fade > 0.0:
+            q_start, q_end = q[k], q[k + 1]
+            qc_k = qc[k]
+            thr[k] = tp[k + 1]
+            lf = 3600.0 * (q_start - q_end) * int_b
+        else:
+            q_start = q_end = q0
+            qc_k = 3600.0 * q0
+            th = th + abs(ik) * dtk / 3600.0
+            thr[k] = th
+            lf = 0.0
+        cap[k] = q_end
+        loss_fade[k] = lf
+        e_stored[k] = 3600.0 * (q_end * int_b - q_start * int_a)
+        for j in range(npr):
+            v0v = vs[j, k]
+            v1v = ve[j, k]
+            v_rc_end[k, pk[j]] = v1v
+            e_rc[k] = e_rc[k] + phalf[j] * (v1v * v1v - v0v * v0v)
+            rj = pr[j]
+            tau = ptau[j]
+            om = pom[j, k]
+            v_inf = ik * rj
+            d = v0v - v_inf
+            loss_rc[k] = loss_rc[k] + (v_inf * v_inf * dtk + 2.0 * v_inf * d * tau * om
+                                       + d * d * tau * 0.5 * om * pope[j, k]) / rj
+        lr0 = ik * ik * r0 * dtk
+        lco = (1.0 - eta) * ik * mk * dtk if ik > 0.0 else 0.0
+        lsd = qc_k * sd[k] * mk
+        loss_r0[k] = lr0
+        loss_coul[k] = lco
+        loss_self[k] = lsd
+        loss_w[k] = (lr0 + loss_rc[k] + lco + lsd + lf) / dtk
+        v_end[k] = o_b + ik * r0 + v_rc_end[k, 0] + v_rc_end[k, 1]
+        soc[k] = s[k + 1]
+        int_a = int_b
+    return (K, code, it, soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc, loss_r0, loss_rc, loss_coul,
+            loss_self, loss_fade, v_rc_end, cap, thr)
 
 
 _REASONS = {1: "cc", 2: "cv", 3: "full", 4: "infeasible", 5: "off", 6: "floor", 7: "soc0", 8: "capacity",
-            9: "iteration", 10: "enable"}
+            9: "iteration", 10: "enable", 11: "iteration", 12: "truncated"}
 
 
 # ---- whole paths: stretches where smooth, scalar steps where a limit binds -----------------
