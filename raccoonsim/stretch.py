@@ -123,7 +123,7 @@ class StretchResult:
 class _Table:
     """The OCV table as numpy arrays (per segment: start, value, rise, width, integral)."""
 
-    __slots__ = ("cum", "ds", "dv", "inner", "n", "p", "seg", "sk", "slope", "vk")
+    __slots__ = ("const", "cum", "ds", "dv", "inner", "n", "p", "pconst", "pk", "seg", "sk", "slope", "tab", "vk")
 
     def __init__(self, p: BatteryParams):
         sk, vk, dv, ds, cum, _, _, _, _, n = p._fast.table
@@ -137,6 +137,15 @@ class _Table:
         self.slope = self.dv / self.ds
         self.inner = self.sk[1:-1]  # searchsorted(inner, s, "right") = the segment, clipped
         self.seg = np.array([self.sk[:-1], self.vk[:-1], self.dv[:-1], self.ds[:-1]])
+        # for the kernels: the table's rows, and the present RC pairs' index and (R, tau, C/2)
+        # as ``battery._Fast.for_dt`` has them
+        self.tab = np.array([self.sk, self.vk, self.dv, self.ds, self.cum, self.slope])
+        rc = [(k, r, tau) for k, (r, tau) in enumerate(p._fast._rc) if r > 0.0]
+        self.pk = np.array([k for k, _, _ in rc], dtype=np.int64)
+        self.pconst = np.array([[r for _, r, _ in rc], [tau for _, _, tau in rc],
+                                [0.5 * (tau / r) for _, r, tau in rc]], dtype=float).reshape(3, len(rc))
+        self.const = np.array([p.coulombic_efficiency, p.fade_per_full_cycle, p.capacity_ah, p.max_charge_current_a,
+                               p.v_max, p._fast.v_restart, p.r0_ohm])
 
 
 _TABLES: dict[int, _Table] = {}
@@ -168,39 +177,42 @@ def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
     row split where a move ends; a floor that depends on the loads of each step).
     """
     st = state if isinstance(state, BatteryState) else BatteryState.initial(p, float(state))
-    P = np.array(power_w, dtype=float).ravel()
+    P = np.ascontiguousarray(power_w, dtype=float).ravel()
     n_req = P.size
     if np.ndim(dt_s) == 0:
-        dt = float(dt_s)
-        dt0 = dt
+        dt = dt0 = float(dt_s)
+        if dt < 0.0:
+            raise ValueError(f"negative step {dt_s} s")
+        finite, _, _, zero = _check(P, _ONE)
+        zero = 0 if dt == 0.0 and n_req else -1
     else:
-        dt = np.array(dt_s, dtype=float).ravel()
+        dt = np.ascontiguousarray(dt_s, dtype=float).ravel()
         if dt.size != n_req:
             raise ValueError(f"dt_s has {dt.size} steps for {n_req} powers")
+        finite, dt_min, dt_max, zero = _check(P, dt)
+        if dt_min < 0.0:
+            raise ValueError(f"negative step {dt_s} s")
         dt0 = float(dt[0]) if n_req else 1.0
-        if n_req and dt.min() == dt.max():
+        if n_req and dt_min == dt_max:
             dt = dt0  # all equal: the scalar path
-    if np.any(np.asarray(dt) < 0.0):
-        raise ValueError(f"negative step {dt_s} s")
-    if not np.all(np.isfinite(P)):
+    if not finite:
         raise ValueError("power_w must be finite")
     if v_floor is None:
         floor = p.v_min
     elif np.ndim(v_floor) == 0:
         floor = float(v_floor)
     else:
-        floor = np.array(v_floor, dtype=float).ravel()
+        floor = np.ascontiguousarray(v_floor, dtype=float).ravel()
         if floor.size != n_req:
             raise ValueError(f"v_floor has {floor.size} steps for {n_req} powers")
     floor0 = floor if np.ndim(floor) == 0 else float(floor[0]) if n_req else p.v_min
     if n_req == 0:
         return _empty(st, 0, "")
-    if np.any(np.asarray(dt) == 0.0):
-        zero = np.flatnonzero(np.asarray(dt) == 0.0)
-        if zero[0] == 0:
+    if zero >= 0:
+        if zero == 0:
             return _empty(st, n_req, "dt0")
         # the steps before the first zero-length one (the caller steps that one alone)
-        n = int(zero[0])
+        n = zero
         res = run_stretch(st, P[:n], dt[:n], p, floor if np.ndim(floor) == 0 else floor[:n])
         return res if res.k_stop < n else dataclasses.replace(res, n=n_req, reason="dt0")
     if st.capacity_ah <= 0.0:
@@ -210,8 +222,31 @@ def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
     why = probe(st, float(P[0]), dt0, p, floor0)
     if why:
         return _empty(st, n_req, why)
-    with np.errstate(all="ignore"):
-        return _run(st, P, dt, p, floor)
+    return _run(st, P, dt, p, floor)
+
+
+_ONE = np.ones(1)
+
+
+@numba.njit(cache=True)
+def _check(P, dt):
+    """(every power finite, the smallest and the largest step, the first zero-length step or -1)."""
+    finite = True
+    for x in P:
+        if not np.isfinite(x):
+            finite = False
+            break
+    lo = hi = dt[0] if dt.size else 1.0
+    zero = -1
+    for k in range(dt.size):
+        d = dt[k]
+        if d < lo:
+            lo = d
+        if d > hi:
+            hi = d
+        if d == 0.0 and zero < 0:
+            zero = k
+    return finite, lo, hi, zero
 
 
 def probe(st: BatteryState, power_w: float, dt_s: float, p: BatteryParams, v_floor: float) -> str:
@@ -259,28 +294,29 @@ def _run(st: BatteryState, P: np.ndarray, dt, p: BatteryParams, floor) -> Stretc
     t = _table(p)
     pairs, b_sum, sd, eta_dt = fast.for_dt(dt) if np.ndim(dt) == 0 else _for_dt_array(fast, dt)
     n = P.size
-    r_eff = p.r0_ohm + b_sum
     npr = len(pairs)
-    per = np.empty((7, n))  # dt, sd, eta dt, R_eff, floor, rho = sum R_k g_k (see _newton)
+    per = np.empty((6, n))  # dt, sd, eta dt, R_eff, floor, rho = sum R_k g_k (see _newton)
+    r_eff = p.r0_ohm + b_sum
     per[0], per[1], per[2], per[3], per[4] = dt, sd, eta_dt, r_eff, floor
-    per[5] = 0.0
     pf = np.empty((5, npr, n))  # per pair: e, om, g, 1 + e, R om
-    for j, (_, r, _, e, om, g, _, ope) in enumerate(pairs):
-        per[5] += r * g
-        pf[0, j], pf[1, j], pf[2, j], pf[3, j], pf[4, j] = e, om, g, ope, r * om
-    pk = np.array([pr[0] for pr in pairs], dtype=np.int64)
-    pr, ptau, phalf = (np.array([pr[j] for pr in pairs], dtype=float) for j in (1, 2, 6))
-    quadratic = not np.any(per[3] <= 0.0)
-    (k_stop, code, it, soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc, loss_r0, loss_rc, loss_coul,
-     loss_self, loss_fade, v_rc, cap, thr) = _iterate(
-        P, per[0], per[1], per[2], per[3], per[4], per[5], pk, pr, ptau, phalf, pf[0], pf[1], pf[2], pf[3],
-        pf[4], st.soc, np.array(st.v_rc, dtype=float), st.capacity_ah, st.throughput_ah, st.charging_enabled,
-        fast.ocv(st.soc), p.coulombic_efficiency, p.fade_per_full_cycle, p.capacity_ah,
-        p.max_charge_current_a, p.v_max, fast.v_restart, p.r0_ohm, quadratic, t.sk, t.vk, t.dv, t.ds, t.cum,
-        t.slope)
+    if npr:
+        rho = 0.0
+        for j, (_, r, _, e, om, g, _, ope) in enumerate(pairs):
+            rho = rho + r * g
+            pf[0, j], pf[1, j], pf[2, j], pf[3, j], pf[4, j] = e, om, g, ope, r * om
+        per[5] = rho
+    else:
+        per[5] = 0.0
+    v1, v2 = st.v_rc
+    state = np.array([st.soc, v1, v2, st.capacity_ah, st.throughput_ah, fast.ocv(st.soc)])
+    quadratic = not (r_eff <= 0.0 if np.ndim(r_eff) == 0 else (r_eff <= 0.0).any())
+    k_stop, code, it, out, v_rc = _iterate(P, per, pf, t.pk, t.pconst, t.tab, state, t.const,
+                                           st.charging_enabled, quadratic)
     reason = _REASONS.get(code, "")
     if k_stop == 0:
         return _empty(st, n, reason)
+    (soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc, loss_r0, loss_rc, loss_coul, loss_self,
+     loss_fade, cap, thr) = out
     new = BatteryState(float(soc[-1]), (float(v_rc[-1, 0]), float(v_rc[-1, 1])), float(cap[-1]),
                        float(thr[-1]), st.charging_enabled)
     return StretchResult(k_stop, n, new, reason, it, soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc,
@@ -308,10 +344,12 @@ def _rc_path(i, e, c, v0: float) -> np.ndarray:
 # order was sequential (the SOC's running sum, the throughput, the cumulative products), so
 # results agree with it to round-off. ``error_model="numpy"``: a division by zero gives inf or
 # NaN (as numpy's) instead of raising; ``fastmath`` stays off (it would reorder the sums).
+# The small helpers are inlined (``inline="always"``): a call that passes arrays costs their
+# reference counts, ~90 ns, more than the helper itself.
 _JIT = dict(cache=True, error_model="numpy", nogil=True)
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _bisect_right(sk, s):
     """bisect.bisect_right(sk, s): the number of knots <= s (0 for NaN)."""
     lo, hi = 0, sk.size
@@ -326,7 +364,7 @@ def _bisect_right(sk, s):
     return lo
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _ocv(sk, vk, dv, ds, s):
     """``battery._Fast.ocv``: the table interpolated, constant beyond its ends."""
     if s <= sk[0]:
@@ -371,7 +409,7 @@ def _ocv_mean_seg(sk, vk, dv, ds, s0, s1):
     return total / w
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _ocv_at(sk, vk, dv, ds, cum, s):
     """(OCV(s), integral_0^s OCV) for s clamped to the table, as ``battery._finish`` has them."""
     n = sk.size
@@ -406,7 +444,7 @@ def _rc_scan(i, e, c, v0, vs, ve, N):
         ve[k] = y
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _solve(quadratic, o, rp4, p2, pw):
     """The scalar step's current for the effective OCV ``o``, and sqrt(disc) (dI/dOCV = -I/that)."""
     if quadratic:
@@ -458,6 +496,7 @@ def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
     integral. Ends outside [0, 1] (only in the discarded part of a stretch, past a limit) are
     left to the linear formula."""
     n = sk.size
+    g = 0
     for k in range(N):
         s_a, s_b = s[k], s[k + 1]
         lo = min(s_a, s_b)
@@ -465,13 +504,15 @@ def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
         if s_a != s_a or s_b != s_b:
             lo = hi = np.nan
         w = hi - lo
-        g = _bisect_right(sk, lo) - 1  # lo's segment, clipped to the table
-        if lo != lo:
-            g = n - 2
-        if g < 0:
-            g = 0
-        elif g > n - 2:
-            g = n - 2
+        # lo's segment, clipped to the table (the previous step's if lo is still inside it)
+        if not (sk[g] <= lo and lo < sk[g + 1]):
+            g = _bisect_right(sk, lo) - 1
+            if lo != lo:
+                g = n - 2
+            if g < 0:
+                g = 0
+            elif g > n - 2:
+                g = n - 2
         kseg[k] = g
         oa = vk[g] + dv[g] * (lo - sk[g]) / ds[g]
         ob = vk[g] + dv[g] * (hi - sk[g]) / ds[g]
@@ -577,13 +618,17 @@ def _newton(N, i, i_new, r, root, kseg, slope, qc, dt, rho, out):
 
 
 @numba.njit(**_JIT)
-def _iterate(P, dt, sd, eta_dt, r_eff, floor, rho, pk, pr, ptau, phalf, pe, pom, pg, pope, pc,
-             s0, v_rc0, q0, tp0, flag0, ocv_s0, eta, fade, cap_ah, i_cc, v_max, v_restart, r0,
-             quadratic, sk, vk, dv, ds, cum, slope):
-    """The stretch's iteration and its outputs (see ``_run``): returns (k_stop, reason code,
-    iterations, soc, current, power, step-mean voltage, end voltage, loss [W], e_terminal, e_stored, e_rc,
-    loss_r0, loss_rc, loss_coulombic, loss_self_discharge, loss_fade, v_rc (k_stop, 2),
-    capacity, throughput)."""
+def _iterate(P, per, pf, pk, pconst, tab, state, const, flag0, quadratic):
+    """The stretch's iteration and its outputs (see ``_run`` for the packed arguments):
+    returns (k_stop, reason code, iterations, outputs (16, k_stop): soc, current, power,
+    step-mean voltage, end voltage, loss [W], e_terminal, e_stored, e_rc, loss_r0, loss_rc,
+    loss_coulombic, loss_self_discharge, loss_fade, capacity, throughput; v_rc (k_stop, 2))."""
+    dt, sd, eta_dt, r_eff, floor, rho = per[0], per[1], per[2], per[3], per[4], per[5]
+    pe, pom, pg, pope, pc = pf[0], pf[1], pf[2], pf[3], pf[4]
+    pr, ptau, phalf = pconst[0], pconst[1], pconst[2]
+    sk, vk, dv, ds, cum, slope = tab[0], tab[1], tab[2], tab[3], tab[4], tab[5]
+    s0, v_rc0, q0, tp0, ocv_s0 = state[0], state[1:3], state[3], state[4], state[5]
+    eta, fade, cap_ah, i_cc, v_max, v_restart, r0 = const[0], const[1], const[2], const[3], const[4], const[5], const[6]
     n_req = P.size
     npr = pk.size
     N = n_req
@@ -683,23 +728,11 @@ def _iterate(P, dt, sd, eta_dt, r_eff, floor, rho, pk, pr, ptau, phalf, pe, pom,
     if K == N and N < n_req and truncated:
         code = 12  # "truncated"
     ks = K
-    soc = np.empty(ks)
-    cur = np.empty(ks)
-    v_mean = np.empty(ks)
-    v_end = np.empty(ks)
-    loss_w = np.empty(ks)
-    pw = np.empty(ks)
-    e_term = np.empty(ks)
-    e_stored = np.empty(ks)
-    e_rc = np.zeros(ks)
-    loss_r0 = np.empty(ks)
-    loss_rc = np.zeros(ks)
-    loss_coul = np.empty(ks)
-    loss_self = np.empty(ks)
-    loss_fade = np.empty(ks)
+    out = np.zeros((16, ks))
+    soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored = out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]
+    e_rc, loss_r0, loss_rc, loss_coul, loss_self, loss_fade, cap, thr = (out[8], out[9], out[10], out[11], out[12],
+                                                                      out[13], out[14], out[15])
     v_rc_end = np.zeros((ks, 2))
-    cap = np.empty(ks)
-    thr = np.empty(ks)
     _, int_a = _ocv_at(sk, vk, dv, ds, cum, s[0])
     th = tp0
     for k in range(ks):
@@ -747,8 +780,7 @@ def _iterate(P, dt, sd, eta_dt, r_eff, floor, rho, pk, pr, ptau, phalf, pe, pom,
         v_end[k] = o_b + ik * r0 + v_rc_end[k, 0] + v_rc_end[k, 1]
         soc[k] = s[k + 1]
         int_a = int_b
-    return (K, code, it, soc, cur, pw, v_mean, v_end, loss_w, e_term, e_stored, e_rc, loss_r0, loss_rc, loss_coul,
-            loss_self, loss_fade, v_rc_end, cap, thr)
+    return K, code, it, out, v_rc_end
 
 
 _REASONS = {1: "cc", 2: "cv", 3: "full", 4: "infeasible", 5: "off", 6: "floor", 7: "soc0", 8: "capacity",
