@@ -33,6 +33,7 @@ the noise levels are assumptions (``raccoonsim.scenario.Sensor``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -66,12 +67,12 @@ class Ina219Params:
         """+-40 mV x PGA gain."""
         return SHUNT_FS_GAIN1_V * self.pga_gain
 
-    @property
+    @cached_property  # (read twice per reading: computed once; a frozen dataclass keeps it)
     def shunt_max_code(self) -> int:
         """Largest shunt-register magnitude: 4000 x gain."""
         return round(self.shunt_full_scale_v / SHUNT_LSB_V)
 
-    @property
+    @cached_property
     def bus_max_code(self) -> int:
         """Largest bus-register value: 4000 (16 V) or 8000 (32 V)."""
         return round(self.bus_range_v / BUS_LSB_V)
