@@ -48,6 +48,9 @@ not smooth: there the scalar step decides. Stopping early is always safe for the
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
+import tempfile
 from dataclasses import dataclass
 
 import numba
@@ -62,6 +65,44 @@ _EPS_I = 1e-11  # relative margin on the charge-current limits (the scalar decid
 _EPS_V = 1e-11  # [V] margin on v_max / v_floor
 _EPS_S = 1e-14  # margin on the SOC floor
 _KAPPA_MAX = 0.5  # largest per-step contraction of the current's iteration accepted
+
+
+def _jit(**options):
+    """``numba.njit(cache=True, **options)``: compiled once per install, the machine code kept
+    in ``__pycache__`` next to this file (numba's own fallback: its user-wide cache
+    directory). Where neither is writable (a read-only install and home), numba refuses
+    ``cache=True`` outright (RuntimeError: no locator available); the cache then goes to a
+    directory of the system's temporary one, and if that fails too the kernels are compiled
+    in each process (~6 s, nothing printed)."""
+    def deco(f):
+        try:
+            return numba.njit(cache=True, **options)(f)
+        except RuntimeError:
+            pass
+        old = numba.config.CACHE_DIR
+        try:
+            tmp = os.path.join(tempfile.gettempdir(), f"raccoonsim-numba-{getattr(os, 'getuid', lambda: 0)()}")
+            os.makedirs(tmp, exist_ok=True)
+            numba.config.CACHE_DIR = tmp  # read when the function's cache is set up, i.e. now
+            return numba.njit(cache=True, **options)(f)
+        except (OSError, RuntimeError):
+            return numba.njit(**options)(f)
+        finally:
+            numba.config.CACHE_DIR = old
+    return deco
+
+
+def _reraise_signal(e: SystemError):
+    """A kernel's call interrupted by a signal (Ctrl-C, SIGTERM: the CLI's handlers raise
+    KeyboardInterrupt): the handler runs inside numba's dispatcher, which then returns with
+    the handler's exception set, and CPython reports a SystemError chained to it. Raise the
+    handler's exception itself (what the caller expects of an interrupt); anything else as is."""
+    cause = e
+    while isinstance(cause, SystemError) and cause.__cause__ is not None:
+        cause = cause.__cause__
+    if cause is not e and not isinstance(cause, SystemError):
+        raise cause.with_traceback(None) from None
+    raise e
 
 
 @dataclass(frozen=True)
@@ -183,13 +224,19 @@ def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
         dt = dt0 = float(dt_s)
         if dt < 0.0:
             raise ValueError(f"negative step {dt_s} s")
-        finite, _, _, zero = _check(P, _ONE)
+        try:
+            finite, _, _, zero = _check(P, _ONE)
+        except SystemError as e:
+            _reraise_signal(e)
         zero = 0 if dt == 0.0 and n_req else -1
     else:
         dt = np.ascontiguousarray(dt_s, dtype=float).ravel()
         if dt.size != n_req:
             raise ValueError(f"dt_s has {dt.size} steps for {n_req} powers")
-        finite, dt_min, dt_max, zero = _check(P, dt)
+        try:
+            finite, dt_min, dt_max, zero = _check(P, dt)
+        except SystemError as e:
+            _reraise_signal(e)
         if dt_min < 0.0:
             raise ValueError(f"negative step {dt_s} s")
         dt0 = float(dt[0]) if n_req else 1.0
@@ -228,7 +275,7 @@ def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
 _ONE = np.ones(1)
 
 
-@numba.njit(cache=True)
+@_jit()
 def _check(P, dt):
     """(every power finite, the smallest and the largest step, the first zero-length step or -1)."""
     finite = True
@@ -265,26 +312,43 @@ def probe(st: BatteryState, power_w: float, dt_s: float, p: BatteryParams, v_flo
 
 
 def _for_dt_array(fast, dt: np.ndarray):
-    """``battery._Fast.for_dt`` for an array of step lengths: the same factors, elementwise."""
+    """``battery._Fast.for_dt`` for an array of step lengths: the same factors, elementwise
+    (``battery._rc_factors`` per step, the same expressions: the same numbers)."""
     pairs = []
     b_sum = 0.0
     for k in range(2):
         r, tau = fast._rc[k]
         if r <= 0.0:
             continue
-        x = dt / tau
-        e = np.exp(-x)
-        om = -np.expm1(-x)
-        small = x < 1e-3
-        with np.errstate(all="ignore"):
-            g = np.where(small, 0.0, om / x)
-        h = np.where(small, x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0)))),
-                     1.0 - g)
-        g = np.where(small, 1.0 - h, g)
+        try:
+            e, om, g, h = _rc_factors_array(dt, tau)
+        except SystemError as err:
+            _reraise_signal(err)
         pairs.append((k, r, tau, e, om, g, 0.5 * (tau / r), 1.0 + e))
         b_sum = b_sum + r * h
     sd = fast._sd_per_month * dt / SECONDS_PER_MONTH
     return tuple(pairs), b_sum, sd, fast._eta * dt
+
+
+@_jit(error_model="numpy")
+def _rc_factors_array(dt, tau):
+    """``battery._rc_factors(dt_k / tau)`` for every step: (e, om, g, h) arrays."""
+    n = dt.size
+    e, om, g, h = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for k in range(n):
+        x = dt[k] / tau
+        e[k] = math.exp(-x)
+        o = -math.expm1(-x)
+        om[k] = o
+        if x < 1e-3:
+            hk = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0))))
+            g[k] = 1.0 - hk
+            h[k] = hk
+        else:
+            gk = o / x
+            g[k] = gk
+            h[k] = 1.0 - gk
+    return e, om, g, h
 
 
 def _run(st: BatteryState, P: np.ndarray, dt, p: BatteryParams, floor) -> StretchResult:
@@ -310,8 +374,11 @@ def _run(st: BatteryState, P: np.ndarray, dt, p: BatteryParams, floor) -> Stretc
     v1, v2 = st.v_rc
     state = np.array([st.soc, v1, v2, st.capacity_ah, st.throughput_ah, fast.ocv(st.soc)])
     quadratic = not (r_eff <= 0.0 if np.ndim(r_eff) == 0 else (r_eff <= 0.0).any())
-    k_stop, code, it, out, v_rc = _iterate(P, per, pf, t.pk, t.pconst, t.tab, state, t.const,
-                                           st.charging_enabled, quadratic)
+    try:
+        k_stop, code, it, out, v_rc = _iterate(P, per, pf, t.pk, t.pconst, t.tab, state, t.const,
+                                               st.charging_enabled, quadratic)
+    except SystemError as e:
+        _reraise_signal(e)
     reason = _REASONS.get(code, "")
     if k_stop == 0:
         return _empty(st, n, reason)
@@ -346,10 +413,10 @@ def _rc_path(i, e, c, v0: float) -> np.ndarray:
 # NaN (as numpy's) instead of raising; ``fastmath`` stays off (it would reorder the sums).
 # The small helpers are inlined (``inline="always"``): a call that passes arrays costs their
 # reference counts, ~90 ns, more than the helper itself.
-_JIT = dict(cache=True, error_model="numpy", nogil=True)
+_JIT = dict(error_model="numpy", nogil=True)
 
 
-@numba.njit(inline="always", **_JIT)
+@_jit(inline="always", **_JIT)
 def _bisect_right(sk, s):
     """bisect.bisect_right(sk, s): the number of knots <= s (0 for NaN)."""
     lo, hi = 0, sk.size
@@ -364,7 +431,7 @@ def _bisect_right(sk, s):
     return lo
 
 
-@numba.njit(inline="always", **_JIT)
+@_jit(inline="always", **_JIT)
 def _ocv(sk, vk, dv, ds, s):
     """``battery._Fast.ocv``: the table interpolated, constant beyond its ends."""
     if s <= sk[0]:
@@ -375,7 +442,7 @@ def _ocv(sk, vk, dv, ds, s):
     return vk[k] + dv[k] * (s - sk[k]) / ds[k]
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _ocv_mean_seg(sk, vk, dv, ds, s0, s1):
     """``battery._Fast.ocv_mean``: the mean of OCV over [s0, s1], segment by segment."""
     n = sk.size
@@ -409,7 +476,7 @@ def _ocv_mean_seg(sk, vk, dv, ds, s0, s1):
     return total / w
 
 
-@numba.njit(inline="always", **_JIT)
+@_jit(inline="always", **_JIT)
 def _ocv_at(sk, vk, dv, ds, cum, s):
     """(OCV(s), integral_0^s OCV) for s clamped to the table, as ``battery._finish`` has them."""
     n = sk.size
@@ -433,7 +500,7 @@ def _ocv_at(sk, vk, dv, ds, cum, s):
     return o, cum[k] + 0.5 * (vk[k] + o) * (s - sk[k])
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _rc_scan(i, e, c, v0, vs, ve, N):
     """y_k = c_k i_k + e_k y_{k-1} with y_{-1} = v0 over the first N steps: the RC voltage at
     the start (``vs``) and the end (``ve``) of each step."""
@@ -444,7 +511,7 @@ def _rc_scan(i, e, c, v0, vs, ve, N):
         ve[k] = y
 
 
-@numba.njit(inline="always", **_JIT)
+@_jit(inline="always", **_JIT)
 def _solve(quadratic, o, rp4, p2, pw):
     """The scalar step's current for the effective OCV ``o``, and sqrt(disc) (dI/dOCV = -I/that)."""
     if quadratic:
@@ -459,7 +526,7 @@ def _solve(quadratic, o, rp4, p2, pw):
     return (0.0 if pw == 0.0 else np.nan), o
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _paths(i, N, s0, q0, tp0, v_rc0, eta, fade, cap_ah, dt, sd, pk, pe, pc, pg,
            s, x, q, qc, tp, vs, ve, a):
     """SOC path s (N + 1), s + gain x (N), capacity q (N + 1), 3600 Q per step qc,
@@ -489,7 +556,7 @@ def _paths(i, N, s0, q0, tp0, v_rc0, eta, fade, cap_ah, dt, sd, pk, pe, pc, pg,
         a[k] = acc
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
     """(segment of the lower end, mean of OCV over [s_k, s_k+1]) for every step: inside one
     segment the scalar step's own expression, across a knot ``battery``'s segment-wise
@@ -524,7 +591,7 @@ def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
             m[k] = 0.5 * (oa + ob) * w / w
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _violations(N, P, i, s, x, qc, q, fade, ocv_eff, root, kseg, r_eff, sd, eta_dt, floor, dt,
                 flag0, quadratic, i_cc, v_max, v_restart, sk, vk, dv, ds, cum, slope):
     """The first step in [0, N) that is not smooth (or N) and why (a ``_REASONS`` code, 0:
@@ -571,7 +638,7 @@ def _violations(N, P, i, s, x, qc, q, fade, ocv_eff, root, kseg, r_eff, sd, eta_
     return N, 0
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _newton(N, i, i_new, r, root, kseg, slope, qc, dt, rho, out):
     """The next iterate (into ``out``): the Picard update plus a Newton correction for the
     SOC coupling.
@@ -617,7 +684,7 @@ def _newton(N, i, i_new, r, root, kseg, slope, qc, dt, rho, out):
             out[k] = i_new[k]
 
 
-@numba.njit(**_JIT)
+@_jit(**_JIT)
 def _iterate(P, per, pf, pk, pconst, tab, state, const, flag0, quadratic):
     """The stretch's iteration and its outputs (see ``_run`` for the packed arguments):
     returns (k_stop, reason code, iterations, outputs (16, k_stop): soc, current, power,

@@ -407,3 +407,98 @@ def test_the_per_step_factors_equal_the_scalar_ones(p):
                 assert a[k][i] == pytest.approx(b[k], rel=1e-14, abs=1e-300)
         assert np.ndim(b_sum) == 0 or b_sum[i] == pytest.approx(sb, rel=1e-14)
         assert sd[i] == pytest.approx(ssd, rel=1e-14, abs=1e-300) and eta_dt[i] == pytest.approx(seta, rel=1e-14)
+
+
+# ---- the jitted kernels -------------------------------------------------------------------
+_KERNEL_CASES = r'''
+import json
+import numpy as np
+from raccoonsim import battery as bat
+from raccoonsim.scenario import Scenario
+from raccoonsim.stretch import run_stretch
+import dataclasses
+
+def cases():
+    base = bat.BatteryParams.from_scenario(Scenario().battery)
+    two = dataclasses.replace(base, rc_resistance_ohm=(0.04, 0.03), rc_time_constant_s=(30.0, 1000.0),
+                              fade_per_full_cycle=0.01, self_discharge_per_month=0.05)
+    none = dataclasses.replace(base, rc_resistance_ohm=(0.0, 0.0))
+    rng = np.random.default_rng(11)
+    out = []
+    for p in (base, two, none):
+        for soc, power, dt, floor, enabled in (
+                (0.8, np.full(300, -0.14), 60.0, 4.0, True),            # a night
+                (0.3, rng.uniform(-3.0, 3.0, 300), 60.0, 4.0, True),    # mixed, across knots
+                (0.5, -0.2 + 0.05 * rng.standard_normal(200), rng.uniform(1.0, 60.0, 200),
+                 rng.choice([4.0, 6.5], 200), True),                    # split rows, two floors
+                (0.8, np.full(300, 2.0), 60.0, 4.0, True),              # into CC / CV / full
+                (0.99, np.full(300, -1.5), 60.0, 4.0, False),           # charging off: 'enable'
+                (0.05, np.full(300, -2.0), 60.0, 6.0, True)):           # into the floor / SOC 0
+            st = dataclasses.replace(bat.BatteryState.initial(p, soc), charging_enabled=enabled)
+            r = run_stretch(st, power, dt, p, floor)
+            out.append([r.k_stop, r.reason, r.iterations, r.soc.tolist(), r.current_a.tolist(),
+                        r.voltage_v.tolist(), r.loss_j.tolist(), r.e_stored_j.tolist(), r.v_rc.ravel().tolist()])
+    return out
+'''
+
+
+def test_the_jitted_kernels_equal_the_same_code_interpreted():
+    """The kernels compiled (as every run uses them) against the same source run by the Python
+    interpreter (NUMBA_DISABLE_JIT=1, a fresh process): the same stops and iterations, the same
+    numbers to round-off; and they are compiled at all (a numba dispatcher, not Python)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    import numba
+
+    from raccoonsim import stretch
+
+    for f in (stretch._iterate, stretch._paths, stretch._violations, stretch._newton, stretch._check):
+        assert isinstance(f, numba.core.registry.CPUDispatcher), f
+    ns: dict = {}
+    exec(_KERNEL_CASES, ns)
+    jitted = ns["cases"]()
+    assert stretch._iterate.signatures  # it ran compiled
+    code = _KERNEL_CASES + "\nprint(json.dumps(cases()))\n"
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    interpreted = json.loads(out.stdout.strip().splitlines()[-1])
+    assert len(jitted) == len(interpreted)
+    reasons = set()
+    for a, b in zip(jitted, interpreted):
+        assert a[:3] == b[:3], (a[:3], b[:3])
+        reasons.add(a[1])
+        for x, y in zip(a[3:], b[3:]):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+    assert {"", "floor", "enable"} <= reasons and reasons & {"cc", "cv", "full"}, reasons
+
+
+def test_an_interrupt_inside_a_kernel_is_a_keyboard_interrupt():
+    """Ctrl-C (a Python signal handler raising KeyboardInterrupt) while a kernel runs: numba's
+    dispatcher returns with the handler's exception set, which CPython turns into a SystemError;
+    run_stretch raises the KeyboardInterrupt itself (the CLI's clean interrupt relies on it)."""
+    import signal
+
+    if not hasattr(signal, "setitimer"):
+        pytest.skip("no interval timer on this platform")
+    p = VARIANTS["default_1rc"]
+    st = bat.BatteryState.initial(p, 0.8)
+    power = np.full(1000, -0.14)
+    run_stretch(st, power, DT, p, 4.0)
+
+    def handler(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, handler)
+    rng = np.random.default_rng(5)
+    try:
+        for _ in range(40):
+            signal.setitimer(signal.ITIMER_REAL, float(rng.uniform(0.0005, 0.005)))
+            with pytest.raises(KeyboardInterrupt):
+                for _ in range(100000):
+                    run_stretch(st, power, DT, p, 4.0)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
