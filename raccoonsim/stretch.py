@@ -4,7 +4,8 @@
 simulated year. Most of those steps are smooth: no charge limit binds (CC, CV, full,
 charging disabled), no discharge is refused, the charger's on/off flag does not change.
 Over such a stretch the N steps are coupled only through the state (SOC path, RC voltages,
-throughput/fade), so they can be solved together with numpy:
+throughput/fade), so they can be solved together, by a fixed-point iteration over the
+whole stretch (compiled with numba: ``_iterate`` and its kernels, further down):
 
 * guess the currents I_k;
 * SOC path from a sequential cumulative sum of the gains (coulombic efficiency and
