@@ -117,6 +117,11 @@ class PowerBus:
         self.n_total = pfield.total_steps
         self.bp = bat.BatteryParams.from_scenario(sc.battery)
         self.mp = mppt_mod.MpptParams.from_scenario(sc.mppt, sc.panel)
+        # the tracker's settled power and the panel's MPP voltage for the last available power
+        # asked (pure functions of it: over half the readings repeat the one before, the same
+        # row and position or the dark)
+        self._tracked_last = (math.nan, 0.0)
+        self._vmp_last = (math.nan, 0.0)
         self.sensor = sensors.Ina219.from_scenario(sc.sensor, sensor_rng if sensor_rng is not None
                                                    else np.random.default_rng(0))
         self.boost, self.buck = conv.from_scenario(sc.converters, sc.battery)
@@ -339,7 +344,12 @@ class PowerBus:
     def tracked_w(self, t_s: float, available_w: float | None = None) -> float:
         """Settled MPPT panel power at the robot's position at time ``t_s``."""
         a = self.available_w(t_s) if available_w is None else available_w
-        return float(mppt_mod.tracked_power_at_w(a, self.mp))
+        last = self._tracked_last
+        if a == last[0]:
+            return last[1]
+        w = float(mppt_mod.tracked_power_at_w(a, self.mp))
+        self._tracked_last = (a, w)
+        return w
 
     def true_panel_w(self, t_s: float, available_w: float | None = None) -> float:
         """The panel power now, unsettled if the MPPT has not caught up since the last move."""
@@ -360,7 +370,13 @@ class PowerBus:
                 return None
         a = self.available_w(t_s)
         p = self.true_panel_w(t_s, a)
-        return float(sensors.read_panel_power(self.sensor, p, float(self.mp.panel_voltage_at(a))))
+        last = self._vmp_last
+        if a == last[0]:
+            v = last[1]
+        else:
+            v = float(self.mp.panel_voltage_at(a))
+            self._vmp_last = (a, v)
+        return float(sensors.read_panel_power(self.sensor, p, v))
 
     # ---- integration -------------------------------------------------------------------
     def _draw_w(self, logic_out: float, motor_out: float) -> float:
