@@ -409,7 +409,6 @@ def test_deferred_integration_equals_integrating_as_the_clock_goes(overrides, st
     assert len(ta) == len(tb) == n_rows
     assert (ta["alive"] == tb["alive"]).mean() > 0.99 and (ta["state"] == tb["state"]).mean() > 0.99
     ea, eb = (pd.read_parquet(tmp_path / d / "events.parquet") for d in "ab")
-    cols = ["decision", "t_s", "position_m"]
     if strict:
         assert (ta["state"] == tb["state"]).all()
         for col in ("soc", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",
@@ -435,7 +434,6 @@ def test_the_deferred_bound_never_lets_a_load_be_refused(monkeypatch):
     """Every time the bus enters deferred integration, the worst case it allows (no sun, the
     heaviest draw) must keep the pack above the converters' floors: integrate that worst case
     with the battery model itself and check the floor is not reached."""
-    from raccoonsim import battery as bat
     from raccoonsim import bus as bus_mod
     from raccoonsim.stretch import run_path
 
