@@ -445,28 +445,29 @@ class ShadeMap(_Base):
         ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
         if ghi > 50.0 and p_w > 4.0 * self.p.power_threshold_w:  # a sunlit reading, the sun well up
             self.ratio = max(self.ratio, p_w / ghi)
-        if g is not None:
-            self.sunny[self._slot(now), g] = p_w >= self.p.map_hold_fraction * self.ratio * ghi > 0.0
+        if g is not None:  # near the ceiling (ceiling_w's, from the GHI just computed); unknown: not
+            ceiling = self.ratio * ghi
+            self.sunny[self._slot(now), g] = ceiling > 0.0 and p_w >= self.p.map_hold_fraction * ceiling
+
+    def _earlier(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The time-of-day slots within map_reach_s of t_s (either side), and which of their cells
+        hold a reading from an earlier day than t_s's."""
+        k = max(1, math.ceil(self.p.map_reach_s / self.slot_s))
+        rows = (self._slot(t_s) + np.arange(-k, k + 1)) % self.n_slots
+        d = self.day_of[rows]
+        return rows, (d >= 0) & (d < int(t_s // 86400.0))
 
     def known_fraction(self, t_s: float) -> float:
         """Fraction of plan positions holding a reading from an earlier day within map_reach_s of
         this time of day (either side)."""
-        s = self._slot(t_s)
-        k = max(1, math.ceil(self.p.map_reach_s / self.slot_s))
-        rows = (s + np.arange(-k, k + 1)) % self.n_slots
-        today = int(t_s // 86400.0)
-        return float(((self.day_of[rows] >= 0) & (self.day_of[rows] < today)).any(axis=0).mean())
+        return float(self._earlier(t_s)[1].any(axis=0).mean())
 
     def sunny_known(self, t_s: float) -> bool:
         """Whether an earlier day's reading within map_reach_s of this time of day, anywhere on the
         wire, came within map_hold_fraction of the clear-sky ceiling: no position can read much
         more, so the map is good enough to plan on however few positions it covers."""
-        s = self._slot(t_s)
-        k = max(1, math.ceil(self.p.map_reach_s / self.slot_s))
-        rows = (s + np.arange(-k, k + 1)) % self.n_slots
-        today = int(t_s // 86400.0)
-        d = self.day_of[rows]
-        return bool((self.sunny[rows] & (d >= 0) & (d < today)).any())
+        rows, earlier = self._earlier(t_s)
+        return bool((self.sunny[rows] & earlier).any())
 
     def ceiling_w(self, t_s: float) -> float:
         """The clear-sky ceiling [W]: the best reading's ratio to Haurwitz's GHI, times that GHI
@@ -568,7 +569,8 @@ class ShadeMap(_Base):
             now = self.clock.now_s()
             expected = None if pred is None or now >= origin + 86400.0 else self.expected_w(pred, now, self.position_m)
             self.learn(self.position_m, p)
-            if p <= self.p.power_threshold_w and self.ceiling_w(now) <= 4.0 * self.p.power_threshold_w:
+            ceil = self.ceiling_w(now)
+            if p <= self.p.power_threshold_w and ceil <= 4.0 * self.p.power_threshold_w:
                 self.state = State.SLEEP  # no sun around: not even the open sky would give much
                 self._record("sleep", p)
                 plan, pred = None, None
@@ -597,7 +599,6 @@ class ShadeMap(_Base):
                     plan = None
             # a sunny reading falling behind the best since arriving (relative to the ceiling, so the
             # sun's own decline does not count): the fleck may have moved on; read the neighbours
-            ceil = self.ceiling_w(now)
             r = p / ceil if 0.0 < ceil < math.inf else 0.0
             due = bool(moves) and origin + moves[0][0] <= now + self.slot_s
             if (self.p.map_probe_drop > 0.0 and plan is not None and expected is not None and not due

@@ -478,13 +478,9 @@ def _ocv_mean_seg(sk, vk, dv, ds, s0, s1):
 
 
 @_jit(inline="always", **_JIT)
-def _ocv_at(sk, vk, dv, ds, cum, s):
-    """(OCV(s), integral_0^s OCV) for s clamped to the table, as ``battery._finish`` has them."""
+def _segment(sk, s):
+    """The table segment holding s (its lower knot's index), clipped to [0, n - 2]; the last for NaN."""
     n = sk.size
-    if s < sk[0]:
-        s = sk[0]
-    if s > sk[-1]:
-        s = sk[-1]
     k = _bisect_right(sk, s) - 1
     if s != s:
         k = n - 2
@@ -492,6 +488,17 @@ def _ocv_at(sk, vk, dv, ds, cum, s):
         k = 0
     elif k > n - 2:
         k = n - 2
+    return k
+
+
+@_jit(inline="always", **_JIT)
+def _ocv_at(sk, vk, dv, ds, cum, s):
+    """(OCV(s), integral_0^s OCV) for s clamped to the table, as ``battery._finish`` has them."""
+    if s < sk[0]:
+        s = sk[0]
+    if s > sk[-1]:
+        s = sk[-1]
+    k = _segment(sk, s)
     if s <= sk[0]:
         o = vk[0]
     elif s >= sk[-1]:
@@ -563,7 +570,6 @@ def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
     segment the scalar step's own expression, across a knot ``battery``'s segment-wise
     integral. Ends outside [0, 1] (only in the discarded part of a stretch, past a limit) are
     left to the linear formula."""
-    n = sk.size
     g = 0
     for k in range(N):
         s_a, s_b = s[k], s[k + 1]
@@ -574,13 +580,7 @@ def _ocv_mean(sk, vk, dv, ds, cum, N, s, kseg, m):
         w = hi - lo
         # lo's segment, clipped to the table (the previous step's if lo is still inside it)
         if not (sk[g] <= lo and lo < sk[g + 1]):
-            g = _bisect_right(sk, lo) - 1
-            if lo != lo:
-                g = n - 2
-            if g < 0:
-                g = 0
-            elif g > n - 2:
-                g = n - 2
+            g = _segment(sk, lo)
         kseg[k] = g
         oa = vk[g] + dv[g] * (lo - sk[g]) / ds[g]
         ob = vk[g] + dv[g] * (hi - sk[g]) / ds[g]

@@ -409,6 +409,23 @@ def test_the_per_step_factors_equal_the_scalar_ones(p):
         assert sd[i] == pytest.approx(ssd, rel=1e-14, abs=1e-300) and eta_dt[i] == pytest.approx(seta, rel=1e-14)
 
 
+def test_the_kernels_ocv_helpers_are_the_scalar_ones(p):
+    """stretch._ocv_mean_seg and _ocv_at are the kernels' twins of battery._Fast.ocv_mean and
+    ocv_int (numba cannot call the closures): the same numbers on steps inside a segment,
+    across knots, at and beyond the table's ends."""
+    from raccoonsim.stretch import _ocv_at, _ocv_mean_seg, _table
+
+    t = _table(p)
+    sk = t.sk
+    rng = np.random.default_rng(5)
+    ends = np.concatenate([sk, sk + 1e-9, sk - 1e-9, rng.uniform(-0.05, 1.05, 200)])
+    for a, b in zip(ends, rng.permutation(ends)):
+        assert _ocv_mean_seg(t.sk, t.vk, t.dv, t.ds, a, b) == pytest.approx(p._fast.ocv_mean(a, b), rel=1e-14)
+        o, integral = _ocv_at(t.sk, t.vk, t.dv, t.ds, t.cum, a)
+        want_int, want_o = p._fast.ocv_int(a)
+        assert o == pytest.approx(want_o, rel=1e-14) and integral == pytest.approx(want_int, rel=1e-14, abs=1e-15)
+
+
 # ---- the jitted kernels -------------------------------------------------------------------
 _KERNEL_CASES = r'''
 import json
