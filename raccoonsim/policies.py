@@ -329,7 +329,7 @@ def clear_sky_ghi_w_m2(elevation_deg):
     for one number at a time; a test pins it to pvlib's.
     """
     cz = np.sin(np.radians(np.asarray(elevation_deg, dtype=float)))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ghi = 1098.0 * cz * np.exp(-0.059 / cz)
     return np.where(cz > 0.0, ghi, 0.0)
 
@@ -337,7 +337,8 @@ def clear_sky_ghi_w_m2(elevation_deg):
 def predict_map(val: np.ndarray, tod_s: np.ndarray, row_s: float) -> np.ndarray:
     """The learnt map as a field: rows every ``row_s`` over a day, a column per plan position.
 
-    ``val[k, g]`` is the latest reading [W] in time-of-day slot k at position g (NaN where none),
+    ``val[k, g]`` is the latest value in time-of-day slot k at position g (NaN where none; shade_map
+    keeps readings over the clear-sky GHI),
     ``tod_s[k, g]`` the time of day [s] it was taken. Per position, the prediction at a row's
     midpoint is the linear interpolation in time of day between the position's readings, held
     flat before the first and after the last; 0 for a position never read.
@@ -361,9 +362,14 @@ class ShadeMap(_Base):
     day, i.e. the sun's hour angle, which fixes its place along the day's path; the path itself
     moves slowly with the season (declination: < 0.5 deg a day), which the map follows by letting
     the latest reading in a cell replace older ones rather than by modelling it. A reading
-    counts at a plan position if the robot stands within a quarter spacing of it. The map's
-    prediction for a cell is its reading, linearly interpolated over the day between the
-    position's readings (:func:`predict_map`).
+    counts at a plan position if the robot stands within a quarter spacing of it. A cell holds
+    the reading over Haurwitz's clear-sky GHI at the sun's computed elevation then
+    (:func:`clear_sky_ghi_w_m2`, floored at ``GHI_FLOOR_W_M2``; the panel lies flat): the light
+    the crowns let through, which the season changes far less than the power at a time of day
+    (the morning sun climbs a few minutes earlier or later each day, and the power under it with
+    it). The map's prediction for a cell is that ratio, linearly interpolated over the day
+    between the position's readings (:func:`predict_map`), times the clear-sky GHI at the time
+    predicted for.
 
     **Exploring** (while fewer than ``map_known_fraction`` of the positions hold a reading from
     an earlier day within ``map_reach_s`` of this time of day and none of those readings came
@@ -404,6 +410,7 @@ class ShadeMap(_Base):
 
     needs_clock = True
     ROW_S = 60.0  # the predicted field's time step [s] for the plan (the oracle's field is per grid step)
+    GHI_FLOOR_W_M2 = 20.0  # the divisor's floor (sun ~3 deg up): below it a reading's ratio is mostly noise
 
     def __init__(self, params: PolicyParams, length_m: float, start_m: float, clock: Clock):
         super().__init__(params, length_m, start_m)
@@ -415,13 +422,14 @@ class ShadeMap(_Base):
         self.spacing_m = float(self.grid_m[1] - self.grid_m[0])
         self.slot_s = float(params.map_slot_s)
         self.n_slots = max(1, math.ceil(86400.0 / self.slot_s - 1e-9))
-        self.val = np.full((self.n_slots, self.grid_m.size), np.nan)  # latest reading per cell [W]
+        self.val = np.full((self.n_slots, self.grid_m.size), np.nan)  # latest reading per cell / clear-sky GHI [W per W/m2]
         self.tod_of = np.zeros(self.val.shape)  # its time of day [s]
         self.day_of = np.full(self.val.shape, -1, dtype=int)  # the day of each cell's reading
         self.sunny = np.zeros(self.val.shape, dtype=bool)  # was that reading near the clear-sky ceiling?
         self.ratio = 0.0  # highest reading / clear-sky GHI so far [W per W/m2]
         self.direction = 1 if self.position_m < self.length_m / 2.0 else -1
         self._costs: dict[tuple[float, float], tuple[float, float]] = {}
+        self._rows, self._rows_day = np.zeros(0), math.nan
         self.plans = 0
         self.fallbacks = 0
         self.explore_readings = 0
@@ -438,11 +446,11 @@ class ShadeMap(_Base):
     def learn(self, x_m: float, p_w: float) -> None:
         now = self.clock.now_s()
         g = self._cell_index(x_m)
-        if g is not None:
-            self.val[self._slot(now), g] = p_w
+        ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
+        if g is not None and ghi > 0.0:  # with the sun down the prediction is 0 whatever the map says
+            self.val[self._slot(now), g] = p_w / max(ghi, self.GHI_FLOOR_W_M2)
             self.day_of[self._slot(now), g] = int(now // 86400.0)
             self.tod_of[self._slot(now), g] = now % 86400.0
-        ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
         if ghi > 50.0 and p_w > 4.0 * self.p.power_threshold_w:  # a sunlit reading, the sun well up
             self.ratio = max(self.ratio, p_w / ghi)
         if g is not None:  # near the ceiling (ceiling_w's, from the GHI just computed); unknown: not
@@ -479,6 +487,16 @@ class ShadeMap(_Base):
             return math.inf if ghi > 100.0 else 0.0
         return self.ratio * ghi
 
+    def _clear_sky_rows(self, origin_s: float) -> np.ndarray:
+        """The divisor the map's readings were taken with (Haurwitz's GHI floored at GHI_FLOOR_W_M2,
+        0 with the sun down) at the midpoint of each ROW_S row of the day starting at origin_s;
+        kept for the day."""
+        if self._rows_day != origin_s:
+            t = origin_s + (np.arange(math.ceil(86400.0 / self.ROW_S - 1e-9)) + 0.5) * self.ROW_S
+            ghi = clear_sky_ghi_w_m2(np.array([self.clock.sun_deg(float(u))[1] for u in t]))
+            self._rows, self._rows_day = np.where(ghi > 0.0, np.maximum(ghi, self.GHI_FLOOR_W_M2), 0.0), origin_s
+        return self._rows
+
     def _cost(self, x0: float, x1: float) -> tuple[float, float]:
         key = (x0, x1)
         if key not in self._costs:
@@ -490,7 +508,7 @@ class ShadeMap(_Base):
     def plan_rest_of_day(self) -> tuple[Plan, float, np.ndarray]:
         now = self.clock.now_s()
         origin = now - (now % 86400.0)
-        pred = predict_map(self.val, self.tod_of, self.ROW_S)
+        pred = predict_map(self.val, self.tod_of, self.ROW_S) * self._clear_sky_rows(origin)[:, None]
         plan = plan_day(pred, self.ROW_S, self.spacing_m, now - origin, 86400.0, self.position_m, self.grid_m,
                         self.p.oracle_epoch_s, self._cost)
         self.plans += 1
@@ -535,6 +553,30 @@ class ShadeMap(_Base):
         yield from self._move(float(self.grid_m[nxt]))
         yield Wait(self.p.wait_s)
         return 0
+
+    def _walk_to(self, target_m: float):
+        """Move to ``target_m`` a plan position at a time, reading (after ``wait_s``, for the
+        tracker) at each one passed on the way, each reading joining the map: a move costs the
+        same energy per metre in one go or in steps (the motor model's start-up is ~0.1 s), so
+        the way's readings come almost free. A reading that fails is skipped, not retried; a
+        move that stops short ends the walk."""
+        target_m = float(target_m)
+        q0 = self.position_m / self.spacing_m
+        i1 = round(target_m / self.spacing_m)
+        step = 1 if i1 > q0 else -1
+        # the plan positions between, the first more than a quarter spacing on (the map's own tolerance)
+        i0 = math.floor(q0 + 0.25 + 1e-9) + 1 if step > 0 else math.ceil(q0 - 0.25 - 1e-9) - 1
+        for g in range(i0, i1, step):
+            x = float(self.grid_m[g])
+            reached = yield from self._move(x)
+            if abs(reached - x) > 1e-6:
+                return reached
+            yield Wait(self.p.wait_s)
+            q = yield _sts.Measure()
+            if q is not None:
+                self.last_measured_w = float(q)
+                self.learn(self.position_m, float(q))
+        return (yield from self._move(target_m))
 
     def _probe(self, p_here: float, pred: np.ndarray):
         """Read the neighbouring plan positions, the one the map predicts better first, and stay at
@@ -622,7 +664,7 @@ class ShadeMap(_Base):
                 self.x_best_m = target
                 self._record("map_move", p)
                 r_best = 0.0
-                yield from self._move(target)
+                yield from self._walk_to(target)
                 yield Wait(self.p.wait_s)
                 continue
             self.state = State.HOLD

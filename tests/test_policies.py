@@ -381,6 +381,61 @@ def test_predict_map_interpolates_each_position_in_time_of_day():
     assert np.all(out[:, 2] == 0.5)
 
 
+def test_shade_map_scales_an_earlier_days_reading_by_the_clear_sky_now():
+    """The map holds each reading over Haurwitz's GHI at the computed sun: 0.5 W read yesterday at
+    09:00 with the sun 30 deg up predicts 0.5 * GHI(40) / GHI(30) W today at 09:00 with it 40 deg
+    up (as the morning sun climbs earlier in spring), 0.5 W with it 30 deg up again, and 0 with the
+    sun down; a reading with the sun down leaves the map as it was."""
+    from raccoonsim.policies import Clock, clear_sky_ghi_w_m2
+
+    ghi = lambda el: float(clear_sky_ghi_w_m2(el))  # noqa: E731
+    for el_today, want in ((40.0, 0.5 * ghi(40.0) / ghi(30.0)), (30.0, 0.5), (-2.0, 0.0)):
+        box = {"t": 9 * 3600.0}
+        clock = Clock(lambda: box["t"], lambda t: (180.0, 30.0 if t < 86400.0 else el_today),
+                      lambda a, b: (60.0 * abs(b - a), 12.0 * abs(b - a)))
+        pol = sts.make_policy(Policy(kind="shade_map"), L, 10.0, clock=clock)
+        pol.learn(10.0, 0.5)
+        assert pol.val[pol._slot(box["t"]), 10] == pytest.approx(0.5 / ghi(30.0))
+        box["t"] += 86400.0
+        if el_today < 0:
+            before = pol.val.copy()
+            pol.learn(10.0, 0.0)
+            np.testing.assert_array_equal(pol.val, before)
+        _, _, pred = pol.plan_rest_of_day()
+        assert pol.expected_w(pred, box["t"], 10.0) == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def test_shade_map_reads_every_plan_position_it_passes_on_a_move():
+    """A planned move from 10 m to 14 m goes a plan position at a time and reads at 11, 12 and 13
+    m (each into the map, a failed reading skipped); from 14.3 m (off the grid) back to 12 m it
+    passes 14 and 13 m; a move that stops short ends the walk there."""
+    box = {"t": 86400.0 + 9 * 3600.0}
+    pol = sts.make_policy(Policy(kind="shade_map"), L, 10.0, clock=_sunny_clock(box, 40.0))
+    for start, target, readings, want_moves, want_cells, stop_at in (
+            (10.0, 14.0, [0.3, None, 0.5], [11.0, 12.0, 13.0, 14.0], [11, 13], None),
+            (14.3, 12.0, [0.2, 0.4], [14.0, 13.0, 12.0], [13, 14], None),
+            (10.0, 14.0, [], [11.0], [], 10.6)):
+        pol.position_m = start
+        pol.val[:] = np.nan
+        gen, moves, todo = pol._walk_to(target), [], list(readings)
+        reply = None
+        try:
+            while True:
+                cmd = gen.send(reply)
+                if isinstance(cmd, sts.Move):
+                    moves.append(cmd.target_m)
+                    reply = cmd.target_m if stop_at is None else stop_at
+                elif isinstance(cmd, sts.Measure):
+                    reply = todo.pop(0)
+                else:
+                    reply = None
+        except StopIteration as stop:
+            reached = stop.value
+        assert moves == pytest.approx(want_moves) and not todo, (start, target, moves)
+        assert reached == pytest.approx(target if stop_at is None else stop_at)
+        assert sorted(np.flatnonzero(~np.isnan(pol.val).all(axis=0)).tolist()) == want_cells
+
+
 def test_clear_sky_ceiling_is_haurwitz_as_pvlib_computes_it():
     import pvlib
 
@@ -460,8 +515,10 @@ def test_shade_map_on_a_miss_reads_its_neighbours_then_searches_if_they_miss_too
 def _mapped_shade_map(box, value_w=1.0, **kw):
     """A shade_map at 09:00 on day 2, at 10 m, whose map says ``value_w`` everywhere all day (from
     yesterday)."""
+    from raccoonsim.policies import clear_sky_ghi_w_m2
+
     pol = sts.make_policy(Policy(kind="shade_map", **kw), L, 10.0, clock=_sunny_clock(box, 40.0))
-    pol.val[:] = value_w
+    pol.val[:] = value_w / float(clear_sky_ghi_w_m2(40.0))  # the map holds readings / clear-sky GHI
     pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
     pol.day_of[:] = 0
     pol.ratio = 1e-3
