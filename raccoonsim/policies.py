@@ -377,9 +377,10 @@ class ShadeMap(_Base):
     much more than such a spot), which is the case all of the first sunny day): walk
     the wire end to end and back, reading at every plan position; where a reading is within
     ``map_hold_fraction`` of the clear-sky ceiling the robot holds, re-reading every slot, as long as
-    it stays there and for at most ``map_hold_slots`` slots running, before walking on: a sunny spot
-    found is used, and the hold is short enough (30 min by default, within ``map_reach_s``) that
-    the walk's readings still cover every time of day. The ceiling is the highest reading so far
+    it stays there, for at most ``map_hold_slots`` slots in one sunny patch (moves along it
+    included), then walks on through it (:meth:`_explore_step`): a sunny spot found is used, and
+    the hold is short enough (30 min by default, within ``map_reach_s``) that the walk's readings
+    still cover every time of day. The ceiling is the highest reading so far
     relative to Haurwitz's clear-sky irradiance (:func:`clear_sky_ghi_w_m2`) at the sun's computed
     elevation, times that irradiance now.
 
@@ -534,10 +535,18 @@ class ShadeMap(_Base):
                 self.learn(self.position_m, float(reply))
 
     def _explore_step(self, p_w: float, held: int):
-        """One step of the walk: hold a slot at a near-ceiling reading (at most ``map_hold_slots``
-        running; ``held`` counts them), else walk on to the next plan position (reversing at the
-        ends). Returns the new count of slots held running."""
-        if held < self.p.map_hold_slots and p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s()):
+        """One step of the walk: hold a slot at a near-ceiling reading, else walk on to the next
+        plan position (reversing at the ends). ``held`` counts the slots held in the sunny patch
+        the walk is in, moves along it included: after ``map_hold_slots`` of them it walks on
+        through the patch without holding, and holds again only in the next patch, after a
+        reading below the hold level, or on its way back from an end of the wire. (Counting only the slots held at one position let the walk
+        crawl along a slowly moving patch for hours, a position a half-hour, while the rest of the
+        wire went unread at those times of day, and the map's plans never learnt of it.) Returns
+        the new count."""
+        sunny = p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s())
+        if not sunny:
+            held = 0  # out of the patch
+        if held < self.p.map_hold_slots and sunny:
             self.state = State.HOLD
             self._record("explore_hold", p_w)
             yield Wait(self.slot_s)
@@ -548,11 +557,12 @@ class ShadeMap(_Base):
         if not 0 <= nxt < self.grid_m.size:
             self.direction = -self.direction
             nxt = here + self.direction
+            held = 0  # a new pass: the patch at the end may be held again on the way back
         self.state = State.SWEEP
         self._record("explore", p_w)
         yield from self._move(float(self.grid_m[nxt]))
         yield Wait(self.p.wait_s)
-        return 0
+        return held
 
     def _walk_to(self, target_m: float):
         """Move to ``target_m`` a plan position at a time, reading (after ``wait_s``, for the

@@ -684,10 +684,11 @@ class Policy(_Section):
                                   "`shade_map`: while exploring, hold (a slot at a time, at most `map_hold_slots`) where a "
                                   "reading reaches this fraction of the clear-sky ceiling.", gt=0, le=2)
     map_hold_slots: int = _f(6, "-", "tuned: 1, 3, 6 and 12 tried on the four scenarios of docs/policies.md "
-                             "(in sample); 6 slots of 300 s stay within `map_reach_s`, so the walk's map still "
-                             "covers the day",
-                             "`shade_map`: while exploring, the most slots held running at a near-ceiling reading "
-                             "before walking on.", ge=1, le=1000)
+                             "(in sample), then 3, 6 and 12 per patch on the six; 6 slots of 300 s stay within "
+                             "`map_reach_s`, so the walk's map still covers the day",
+                             "`shade_map`: while exploring, the most slots held in one sunny patch (moves along "
+                             "it included) before walking on through it; the count restarts after a reading "
+                             "below the hold level and at each end of the wire.", ge=1, le=1000)
     map_probe_drop: float = _f(0.1, "-", "tuned: 0.05 and 0.1 tried on the four scenarios of docs/policies.md "
                                "(in sample)",
                                "`shade_map`: while following its plan, read the neighbouring plan positions when a "

@@ -333,10 +333,9 @@ def _fleck_clock(box):
 
     sun_deg, peak_m, profile = _fleck_world()
 
-    def sun(t):  # the fleck world's sun, with the elevation of a clear day (below the horizon at night)
-        tod = t % DAY_S
-        el = 60.0 * math.sin(math.pi * (tod - SUNRISE_S) / (SUNSET_S - SUNRISE_S)) if SUNRISE_S <= tod < SUNSET_S else -10.0
-        return sun_deg(t)[0], el
+    def sun(t):  # the fleck world's sun, below the horizon at night; by day at its 40 deg: the
+        tod = t % DAY_S  # world's power does not follow the sun's elevation, so its clock must not either
+        return sun_deg(t)[0], (40.0 if SUNRISE_S <= tod < SUNSET_S else -10.0)
 
     return Clock(lambda: box["bot"].t, sun, lambda a, b: (60.0 * abs(b - a), 0.2 * 60.0 * abs(b - a))), peak_m, profile
 
@@ -583,6 +582,38 @@ def test_shade_map_exploring_holds_a_sunny_spot_at_most_map_hold_slots():
             box["t"] += cmd.duration_s
             assert isinstance(gen.send(None), sts.Measure)
         assert waits == slots and pol.explore_readings == slots + 1
+
+
+def test_shade_map_exploring_caps_the_holds_in_a_patch_not_at_a_position():
+    """A sunny patch from 2 m to 8 m, shade elsewhere, all day. The walk starts in it at 2 m and
+    holds map_hold_slots slots, then walks through the rest of the patch without holding (it
+    does not crawl along it a position at a time), reads the whole wire, and holds again in the
+    patch on its way back from the far end."""
+    slots = 3
+    box = {"t": 9 * 3600.0}
+    pol = sts.make_policy(Policy(kind="shade_map", map_hold_slots=slots), L, 2.0, clock=_sunny_clock(box, 40.0))
+    patch = lambda x: 2.0 - 1e-9 <= x <= 8.0 + 1e-9  # noqa: E731
+    gen, reply, passes, holds = pol.run(), None, 0, []  # holds: (pass, position)
+    direction = 1
+    while passes < 2:
+        cmd = gen.send(reply)
+        if isinstance(cmd, sts.Measure):
+            reply = 1.0 if patch(pol.position_m) else 0.1
+        elif isinstance(cmd, sts.Move):
+            if (cmd.target_m - pol.position_m) * direction < 0:
+                passes, direction = passes + 1, -direction
+            reply = cmd.target_m
+            box["t"] += 60.0 * abs(cmd.target_m - pol.position_m)
+        else:
+            if cmd.duration_s == pol.slot_s:
+                holds.append((passes, pol.position_m))
+            reply = None
+            box["t"] += cmd.duration_s
+    first = [x for k, x in holds if k == 0]
+    assert first == [2.0] * slots, holds  # held at the start, then walked through the patch
+    assert pol.val[:, 3:9].any() and not np.isnan(pol.val[:, :]).all(axis=0).any()  # the whole wire read
+    again = [x for k, x in holds if k == 1]
+    assert len(again) == slots and all(patch(x) for x in again), holds  # held again on the way back
 
 
 def test_shade_map_plans_where_yesterday_found_a_near_ceiling_spot_however_thin_the_map():
