@@ -398,8 +398,9 @@ class ShadeMap(_Base):
     fallen ``map_probe_drop`` below the best since its last move (the fleck moving on, which a
     stale map may not know) reads the neighbouring plan positions (:meth:`_probe`), the one the map
     predicts better first, stays at the first that reads more, and replans. A reading at or below ``power_threshold_w`` while even the
-    clear-sky ceiling is below four times that (night) sleeps ``check_period_s``; a reading as
-    low in the shade of a sunny day does not. The ceiling's ratio is learnt only from sunlit
+    clear-sky ceiling is below four times that (night) sleeps ``check_period_s``, unless the
+    computed sun is up and the map covers this time of day (dawn: it plans, and may move to where
+    the first light fell on earlier days); a reading as low in the shade of a sunny day does not. The ceiling's ratio is learnt only from sunlit
     readings (above four times ``power_threshold_w``); before the first, the ceiling counts as
     unknown while the computed sun is up, so the first morning is explored, not slept through.
 
@@ -622,7 +623,11 @@ class ShadeMap(_Base):
             expected = None if pred is None or now >= origin + 86400.0 else self.expected_w(pred, now, self.position_m)
             self.learn(self.position_m, p)
             ceil = self.ceiling_w(now)
-            if p <= self.p.power_threshold_w and ceil <= 4.0 * self.p.power_threshold_w:
+            # with the computed sun up and a map of this time of day, plan rather than sleep: the map
+            # may know a spot where the first light falls before the clear-sky ceiling rises
+            mapped = (self.ratio > 0.0 and self.clock.sun_deg(now)[1] > 0.0
+                      and (self.known_fraction(now) >= self.p.map_known_fraction or self.sunny_known(now)))
+            if p <= self.p.power_threshold_w and ceil <= 4.0 * self.p.power_threshold_w and not mapped:
                 self.state = State.SLEEP  # no sun around: not even the open sky would give much
                 self._record("sleep", p)
                 plan, pred = None, None

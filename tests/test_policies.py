@@ -490,6 +490,22 @@ def test_shade_map_explores_a_dark_first_morning_and_sleeps_at_night():
             assert cmd == sts.Wait(pol.p.check_period_s)
 
 
+def test_shade_map_plans_a_mapped_dawn_instead_of_sleeping_through_it():
+    """Day 2 at dawn, a map from yesterday: with the computed sun 3 deg up the clear-sky ceiling is
+    still below four times power_threshold_w and the reading is dark, yet it plans on the map
+    (the first light may fall somewhere it knows); with the sun below the horizon it sleeps."""
+    for el, plans in ((3.0, True), (-1.0, False)):
+        box = {"t": 86400.0 + 5.5 * 3600.0}
+        pol = _mapped_shade_map(box, value_w=0.3)
+        pol.clock = _sunny_clock(box, el)
+        assert pol.ceiling_w(box["t"]) <= 4.0 * pol.p.power_threshold_w
+        gen = pol.run()
+        gen.send(None)
+        cmd = gen.send(0.01)
+        assert (pol.plans == 1) is plans, (el, pol.plans)
+        assert (cmd == sts.Wait(pol.p.check_period_s)) is not plans and (pol.state == sts.State.SLEEP) is not plans
+
+
 def test_shade_map_on_a_miss_reads_its_neighbours_then_searches_if_they_miss_too():
     """A map that predicts the same power everywhere at 09:00 from yesterday. A reading of 0.07 W
     where 0.10 W was predicted misses by 30 % but by less than power_threshold_w (0.05 W): no
