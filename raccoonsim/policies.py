@@ -371,38 +371,41 @@ class ShadeMap(_Base):
     between the position's readings (:func:`predict_map`), times the clear-sky GHI at the time
     predicted for.
 
-    **Exploring** (while fewer than ``map_known_fraction`` of the positions hold a reading from
-    an earlier day within ``map_reach_s`` of this time of day and none of those readings came
-    within ``map_hold_fraction`` of the clear-sky ceiling (:meth:`sunny_known`: nowhere can read
-    much more than such a spot), which is the case all of the first sunny day): walk
-    the wire end to end and back, reading at every plan position; where a reading is within
-    ``map_hold_fraction`` of the clear-sky ceiling the robot holds, re-reading every slot, as long as
-    it stays there, for at most ``map_hold_slots`` slots in one sunny patch (moves along it
-    included), then walks on through it (:meth:`_explore_step`): a sunny spot found is used, and
-    the hold is short enough (30 min by default, within ``map_reach_s``) that the walk's readings
-    still cover every time of day. The ceiling is the highest reading so far
-    relative to Haurwitz's clear-sky irradiance (:func:`clear_sky_ghi_w_m2`) at the sun's computed
-    elevation, times that irradiance now.
+    **Exploring** (while fewer than ``map_known_fraction`` of the positions hold a reading from an
+    earlier day within ``map_reach_s`` of this time of day and none of those readings came within
+    ``map_hold_fraction`` of the clear-sky ceiling (:meth:`sunny_known`: nowhere can read much more
+    than such a spot), which is the case all of the first sunny day): walk the wire end to end and
+    back, reading at every plan position; where a reading is within ``map_hold_fraction`` of the
+    clear-sky ceiling the robot holds, re-reading every slot, as long as it stays there, for at most
+    ``map_hold_slots`` slots in one sunny patch (moves along it included), then walks on through it
+    (:meth:`_explore_step`): a sunny spot found is used, and the hold is short enough (30 min by
+    default, within ``map_reach_s``) that the walk's readings still cover every time of day. The
+    ceiling is the highest reading so far relative to Haurwitz's clear-sky irradiance
+    (:func:`clear_sky_ghi_w_m2`) at the sun's computed elevation, times that irradiance now.
 
     **Exploiting** (the map covers the coming hours): plan the rest of the day with
-    :func:`plan_day`, the oracle's dynamic programme, on the map's prediction instead of the
-    true field, with the robot's own move costs (the :class:`Clock`'s ``move_cost``); execute
-    it, reading at every move's end and every ``map_slot_s`` while holding, each reading joining
-    the map. A reading below the prediction by more than ``drop_fraction`` of it (and by at
-    least ``power_threshold_w``: a smaller miss is sensor noise in deep shade, not worth a
-    search) first reads the two neighbouring plan positions (:meth:`_probe`: the shade may have
-    moved a step since the map's reading) and, if the reading where that leaves it still misses,
-    falls back to the paper's search (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised
-    step; its readings join the map); after it, and after a reading above the prediction by as
-    much, replan. While it holds, a sunlit reading whose ratio to the ceiling has
-    fallen ``map_probe_drop`` below the best since its last move (the fleck moving on, which a
-    stale map may not know) reads the neighbouring plan positions (:meth:`_probe`), the one the map
-    predicts better first, stays at the first that reads more, and replans. A reading at or below ``power_threshold_w`` while even the
-    clear-sky ceiling is below four times that (night) sleeps ``check_period_s``, unless the
-    computed sun is up and the map covers this time of day (dawn: it plans, and may move to where
-    the first light fell on earlier days); a reading as low in the shade of a sunny day does not. The ceiling's ratio is learnt only from sunlit
-    readings (above four times ``power_threshold_w``); before the first, the ceiling counts as
-    unknown while the computed sun is up, so the first morning is explored, not slept through.
+    :func:`plan_day`, the oracle's dynamic programme, on the map's prediction instead of the true
+    field, with the robot's own move costs (the :class:`Clock`'s ``move_cost``); execute it, reading
+    at every plan position a move passes (:meth:`_walk_to`), at every move's end and every
+    ``map_slot_s`` while holding, each reading joining the map. A reading below the prediction by
+    more than ``drop_fraction`` of it (and by at least ``power_threshold_w``: a smaller miss is
+    sensor noise in deep shade, not worth a search) first reads the two neighbouring plan positions
+    (:meth:`_probe`: the shade may have moved a step since the map's reading) and, if the reading
+    where that leaves it still misses, falls back to the paper's search
+    (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised step; its readings join the map);
+    after it, and after a reading above the prediction by as much, replan. While it holds, a sunlit
+    reading whose ratio to the ceiling has fallen ``map_probe_drop`` below the best since its last
+    move (the fleck moving on, which a stale map may not know) reads the neighbouring plan positions
+    (:meth:`_probe`), the one the map predicts better first, stays at the first that reads more, and
+    replans.
+
+    **Sleeping.** A reading at or below ``power_threshold_w`` while even the clear-sky ceiling is
+    below four times that (night) sleeps ``check_period_s``, unless the computed sun is up and the
+    map covers this time of day (dawn: it plans, and may move to where the first light fell on
+    earlier days); a reading as low in the shade of a sunny day does not. The ceiling's ratio is
+    learnt only from sunlit readings (above four times ``power_threshold_w``); before the first, the
+    ceiling counts as unknown while the computed sun is up, so the first morning is explored, not
+    slept through.
 
     It reads only its own readings, its clock, the computed sun and its motor model, never
     the field. What it does not do: tell a cloud from a crown (a cloudy day's readings lower
@@ -424,7 +427,8 @@ class ShadeMap(_Base):
         self.spacing_m = float(self.grid_m[1] - self.grid_m[0])
         self.slot_s = float(params.map_slot_s)
         self.n_slots = max(1, math.ceil(86400.0 / self.slot_s - 1e-9))
-        self.val = np.full((self.n_slots, self.grid_m.size), np.nan)  # latest reading per cell / clear-sky GHI [W per W/m2]
+        # the latest reading per cell over the clear-sky GHI then [W per W/m2]
+        self.val = np.full((self.n_slots, self.grid_m.size), np.nan)
         self.tod_of = np.zeros(self.val.shape)  # its time of day [s]
         self.day_of = np.full(self.val.shape, -1, dtype=int)  # the day of each cell's reading
         self.sunny = np.zeros(self.val.shape, dtype=bool)  # was that reading near the clear-sky ceiling?
@@ -496,7 +500,8 @@ class ShadeMap(_Base):
         if self._rows_day != origin_s:
             t = origin_s + (np.arange(math.ceil(86400.0 / self.ROW_S - 1e-9)) + 0.5) * self.ROW_S
             ghi = clear_sky_ghi_w_m2(np.array([self.clock.sun_deg(float(u))[1] for u in t]))
-            self._rows, self._rows_day = np.where(ghi > 0.0, np.maximum(ghi, self.GHI_FLOOR_W_M2), 0.0), origin_s
+            self._rows = np.where(ghi > 0.0, np.maximum(ghi, self.GHI_FLOOR_W_M2), 0.0)
+            self._rows_day = origin_s
         return self._rows
 
     def _cost(self, x0: float, x1: float) -> tuple[float, float]:
@@ -540,10 +545,10 @@ class ShadeMap(_Base):
         plan position (reversing at the ends). ``held`` counts the slots held in the sunny patch
         the walk is in, moves along it included: after ``map_hold_slots`` of them it walks on
         through the patch without holding, and holds again only in the next patch, after a
-        reading below the hold level, or on its way back from an end of the wire. (Counting only the slots held at one position let the walk
-        crawl along a slowly moving patch for hours, a position a half-hour, while the rest of the
-        wire went unread at those times of day, and the map's plans never learnt of it.) Returns
-        the new count."""
+        reading below the hold level, or on its way back from an end of the wire. (Counting only
+        the slots held at one position let the walk crawl along a slowly moving patch for hours,
+        a position a half-hour, while the rest of the wire went unread at those times of day,
+        and the map's plans never learnt of it.) Returns the new count."""
         sunny = p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s())
         if not sunny:
             held = 0  # out of the patch
