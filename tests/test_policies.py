@@ -283,6 +283,21 @@ def test_oracle_bounds_even_when_a_full_pack_curtails(tmp_path):
     np.testing.assert_allclose(logic, 7 * 24 * 0.12, rtol=1e-9)
 
 
+def test_shade_map_learns_to_near_the_oracle_within_a_week_through_the_cli(tmp_path):
+    """The issue's headline on the default scenario, shortened to 7 days (its first day is spent
+    exploring): through `raccoonsim compare`, shade_map nets at least 90 % of the oracle (93.9 %
+    when written; 97.8 % over the 28 days), at least 10 points more than the paper's STS (75.4 %),
+    and no more than the oracle, which bounds it."""
+    from raccoonsim.cli import main
+
+    out = tmp_path / "c"
+    assert main(["compare", str(DEFAULT), "--days", "7", "--policies", "paper_sts,shade_map,oracle",
+                 "--out", str(out)]) == 0
+    f = pd.read_parquet(out / "comparison.parquet").set_index("policy")["oracle_fraction"]
+    assert 0.90 <= f["shade_map"] <= 1.0 + 1e-9, f.to_dict()
+    assert f["shade_map"] >= f["paper_sts"] + 0.10, f.to_dict()
+
+
 def test_compare_unknown_policy_is_one_line_error(tmp_path):
     proc = subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", "compare", str(DEFAULT), "--days", "1",
                            "--policies", "paper_sts,telepathy", "--out", str(tmp_path / "x")],
