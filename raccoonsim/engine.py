@@ -17,7 +17,6 @@ settled sees it.
 from __future__ import annotations
 
 import math
-
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -283,16 +282,22 @@ class Engine:
             if task is not None:
                 yield from self._task(env, bus, task)
 
-    def _move_cost(self, bus: PowerBus, x0_m: float, x1_m: float) -> tuple[float, float]:
-        """A move's duration [s] and battery-side energy [J]: motor.py's profile through the boost."""
+    def _move_power(self, x0_m: float, x1_m: float) -> tuple[float, float]:
+        """A move's duration [s] and mean power at the motor rail [W] (motor.py's profile)."""
         ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
-        return float(ms.duration_s), float(conv.drawn_w(ms.mean_power_w, bus.boost)) * float(ms.duration_s)
+        return float(ms.duration_s), float(ms.mean_power_w)
+
+    def _move_cost(self, bus: PowerBus, x0_m: float, x1_m: float) -> tuple[float, float]:
+        """A move's duration [s] and battery-side energy [J]: the rail's power through the boost
+        (the mission's budget)."""
+        dur, w = self._move_power(x0_m, x1_m)
+        return dur, float(conv.drawn_w(w, bus.boost)) * dur
 
     def _move_cost_rail(self, x0_m: float, x1_m: float) -> tuple[float, float]:
-        """A move's duration [s] and energy at the motor rail [J] (motor.py's profile): the motor
-        term of ``raccoonsim compare``'s net energy, hence what the oracle and shade_map plan with."""
-        ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
-        return float(ms.duration_s), float(ms.mean_power_w) * float(ms.duration_s)
+        """A move's duration [s] and energy at the motor rail [J]: the motor term of ``raccoonsim
+        compare``'s net energy, hence what the oracle and shade_map plan with."""
+        dur, w = self._move_power(x0_m, x1_m)
+        return dur, w * dur
 
     def _sun(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The computed sun every SUN_TABLE_S over the run and two days beyond (one call, kept):

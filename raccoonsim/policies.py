@@ -334,6 +334,14 @@ def clear_sky_ghi_w_m2(elevation_deg):
     return np.where(cz > 0.0, ghi, 0.0)
 
 
+def clear_sky_divisor(ghi_w_m2, floor_w_m2: float):
+    """What shade_map divides a reading by to map it, and multiplies a prediction by: the
+    clear-sky GHI floored at ``floor_w_m2`` (below it a reading's ratio is mostly noise), 0 with
+    the sun down (nothing is mapped then, and 0 is predicted)."""
+    ghi = np.asarray(ghi_w_m2, dtype=float)
+    return np.where(ghi > 0.0, np.maximum(ghi, floor_w_m2), 0.0)
+
+
 def predict_map(val: np.ndarray, tod_s: np.ndarray, row_s: float) -> np.ndarray:
     """The learnt map as a field: rows every ``row_s`` over a day, a column per plan position.
 
@@ -452,16 +460,18 @@ class ShadeMap(_Base):
     def learn(self, x_m: float, p_w: float) -> None:
         now = self.clock.now_s()
         g = self._cell_index(x_m)
+        k = self._slot(now)
         ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
-        if g is not None and ghi > 0.0:  # with the sun down the prediction is 0 whatever the map says
-            self.val[self._slot(now), g] = p_w / max(ghi, self.GHI_FLOOR_W_M2)
-            self.day_of[self._slot(now), g] = int(now // 86400.0)
-            self.tod_of[self._slot(now), g] = now % 86400.0
+        div = float(clear_sky_divisor(ghi, self.GHI_FLOOR_W_M2))
+        if g is not None and div > 0.0:  # with the sun down the prediction is 0 whatever the map says
+            self.val[k, g] = p_w / div
+            self.day_of[k, g] = int(now // 86400.0)
+            self.tod_of[k, g] = now % 86400.0
         if ghi > 50.0 and p_w > 4.0 * self.p.power_threshold_w:  # a sunlit reading, the sun well up
             self.ratio = max(self.ratio, p_w / ghi)
         if g is not None:  # near the ceiling (ceiling_w's, from the GHI just computed); unknown: not
             ceiling = self.ratio * ghi
-            self.sunny[self._slot(now), g] = ceiling > 0.0 and p_w >= self.p.map_hold_fraction * ceiling
+            self.sunny[k, g] = ceiling > 0.0 and p_w >= self.p.map_hold_fraction * ceiling
 
     def _earlier(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The time-of-day slots within map_reach_s of t_s (either side), and which of their cells
@@ -494,13 +504,12 @@ class ShadeMap(_Base):
         return self.ratio * ghi
 
     def _clear_sky_rows(self, origin_s: float) -> np.ndarray:
-        """The divisor the map's readings were taken with (Haurwitz's GHI floored at GHI_FLOOR_W_M2,
-        0 with the sun down) at the midpoint of each ROW_S row of the day starting at origin_s;
-        kept for the day."""
+        """The divisor the map's readings were taken with (:func:`clear_sky_divisor`) at the
+        midpoint of each ROW_S row of the day starting at origin_s; kept for the day."""
         if self._rows_day != origin_s:
             t = origin_s + (np.arange(math.ceil(86400.0 / self.ROW_S - 1e-9)) + 0.5) * self.ROW_S
             ghi = clear_sky_ghi_w_m2(np.array([self.clock.sun_deg(float(u))[1] for u in t]))
-            self._rows = np.where(ghi > 0.0, np.maximum(ghi, self.GHI_FLOOR_W_M2), 0.0)
+            self._rows = clear_sky_divisor(ghi, self.GHI_FLOOR_W_M2)
             self._rows_day = origin_s
         return self._rows
 
@@ -540,7 +549,7 @@ class ShadeMap(_Base):
             elif isinstance(cmd, _sts.Measure) and reply is not None:
                 self.learn(self.position_m, float(reply))
 
-    def _explore_step(self, p_w: float, held: int):
+    def _explore_step(self, p_w: float, ceil_w: float, held: int):
         """One step of the walk: hold a slot at a near-ceiling reading, else walk on to the next
         plan position (reversing at the ends). ``held`` counts the slots held in the sunny patch
         the walk is in, moves along it included: after ``map_hold_slots`` of them it walks on
@@ -548,8 +557,9 @@ class ShadeMap(_Base):
         reading below the hold level, or on its way back from an end of the wire. (Counting only
         the slots held at one position let the walk crawl along a slowly moving patch for hours,
         a position a half-hour, while the rest of the wire went unread at those times of day,
-        and the map's plans never learnt of it.) Returns the new count."""
-        sunny = p_w >= self.p.map_hold_fraction * self.ceiling_w(self.clock.now_s())
+        and the map's plans never learnt of it.) ``ceil_w``: the clear-sky ceiling now. Returns
+        the new count."""
+        sunny = p_w >= self.p.map_hold_fraction * ceil_w
         if not sunny:
             held = 0  # out of the patch
         if held < self.p.map_hold_slots and sunny:
@@ -628,9 +638,9 @@ class ShadeMap(_Base):
             expected = None if pred is None or now >= origin + 86400.0 else self.expected_w(pred, now, self.position_m)
             self.learn(self.position_m, p)
             ceil = self.ceiling_w(now)
-            # with the computed sun up and a map of this time of day, plan rather than sleep: the map
-            # may know a spot where the first light falls before the clear-sky ceiling rises
-            mapped = (self.ratio > 0.0 and self.clock.sun_deg(now)[1] > 0.0
+            # with the computed sun up (a ceiling above 0) and a map of this time of day, plan rather
+            # than sleep: the map may know a spot where the first light falls before the ceiling rises
+            mapped = (0.0 < ceil < math.inf
                       and (self.known_fraction(now) >= self.p.map_known_fraction or self.sunny_known(now)))
             if p <= self.p.power_threshold_w and ceil <= 4.0 * self.p.power_threshold_w and not mapped:
                 self.state = State.SLEEP  # no sun around: not even the open sky would give much
@@ -641,7 +651,7 @@ class ShadeMap(_Base):
             if self.known_fraction(now) < self.p.map_known_fraction and not self.sunny_known(now):
                 plan, pred = None, None
                 self.explore_readings += 1
-                held = yield from self._explore_step(p, held)
+                held = yield from self._explore_step(p, ceil, held)
                 continue
             if plan is not None and expected is not None:
                 tol = max(self.p.drop_fraction * expected, self.p.power_threshold_w)  # below the sleep
