@@ -97,7 +97,7 @@ def _sun_error_deg(sc) -> tuple[float, float, float]:
     import pandas as pd
     import pvlib
 
-    from raccoonsim.solar import solar_position
+    from raccoonsim.environment.solar import solar_position
 
     s = sc.site
     n = int(sc.simulation.duration_days * 86400 / sc.simulation.step_s)

@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 import raccoonsim  # noqa: E402
 from raccoonsim import canopy as canopy_mod  # noqa: E402
-from raccoonsim.engine import Engine  # noqa: E402
+from raccoonsim.sim.engine import Engine  # noqa: E402
 
 
 def sun_directions(days: int) -> tuple[list[np.ndarray], list[np.ndarray], canopy_mod.ShadingTable]:

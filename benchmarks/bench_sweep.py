@@ -50,7 +50,7 @@ def _spec() -> dict:
 
 
 def _serial(plan) -> tuple[float, list[float], list[float]]:
-    from raccoonsim.cluster import run_task
+    from raccoonsim.batch.cluster import run_task
 
     t0 = time.perf_counter()
     walls, cpus = [], []
@@ -88,7 +88,7 @@ def _round_trip_s(client, n: int = 50) -> float:
 
 
 def _cold(plan, workers: int, scratch: Path, reps: int) -> None:
-    from raccoonsim.cluster import dask_client
+    from raccoonsim.batch.cluster import dask_client
 
     print("\ncold cache: a fresh cluster and an empty cache for each sweep, without and with warm_cache, alternating:")
     walls: dict[bool, list[float]] = {False: [], True: []}
@@ -114,8 +114,8 @@ def main() -> None:
     scratch = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     os.environ["RACCOONSIM_CACHE_DIR"] = str(scratch / "cache")  # private, and seen by the workers
     import raccoonsim
-    from raccoonsim.cluster import dask_client, n_workers
-    from raccoonsim.sweepfile import plan_sweep
+    from raccoonsim.batch.cluster import dask_client, n_workers
+    from raccoonsim.config.sweepfile import plan_sweep
 
     plan = plan_sweep(_spec())
     print(f"raccoonsim {raccoonsim.__version__}, Python {platform.python_version()}, {platform.machine()}, "

@@ -30,8 +30,8 @@ from rich.table import Table
 
 from . import __version__
 from .errors import ScenarioError
-from .loading import load_scenario
-from .scenario import Scenario
+from .config.loading import load_scenario
+from .schema.scenario import Scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Energy autonomy of solar-powered wire-traversing robots under tree canopies.")
@@ -148,7 +148,7 @@ def run(
     for d in (out_dir, partial):  # only ever replace what an earlier run wrote
         _check_replaceable(d)
     if resume:
-        from .output import read_checkpoint
+        from .outputs.writer import read_checkpoint
 
         if read_checkpoint(partial) is None:
             raise ScenarioError(str(partial), None, "--resume: no interrupted run to continue here "
@@ -159,7 +159,7 @@ def run(
         with _terminate_as_interrupt():
             result = _run_one(sc, str(scenario), partial, show_progress=not quiet, resume=resume)
             if plot:
-                from .plots import overview_png
+                from .outputs.plots import overview_png
 
                 overview_png(partial, result.bus.first_day)
     except KeyboardInterrupt:
@@ -240,9 +240,9 @@ def compare(
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
 ) -> int:
     """Run several policies on the same scenario; write comparison.parquet and comparison.png."""
-    from . import compare as cmp
-    from .output import provenance
-    from .sts import POLICIES
+    from .batch import compare as cmp
+    from .outputs.writer import provenance
+    from .control.registry import POLICIES
 
     kinds = [k.strip() for k in policies.split(",") if k.strip()]
     unknown = [k for k in kinds if k not in POLICIES]
@@ -306,7 +306,7 @@ def sweep(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> int:
     """Run every combination of a sweep file on Dask; one row per run in DIR/summary.parquet."""
-    from .sweep import load_sweep, run_sweep
+    from .batch.sweep import load_sweep, run_sweep
 
     plan = load_sweep(sweep_file, days=days)  # every run's scenario validated before any starts
     err = _console(stderr=True)
@@ -357,9 +357,9 @@ def size(
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help=WORKERS_HELP),
 ) -> int:
     """The smallest value of a key for which the run stays energy-positive (parallel bisection on Dask)."""
-    from .sizing import parse_range
-    from .sizing import size as api_size
-    from .sweepfile import key_type
+    from .batch.sizing import parse_range
+    from .batch.sizing import size as api_size
+    from .config.sweepfile import key_type
 
     kind = key_type(vary)
     if kind is None:
@@ -407,9 +407,9 @@ def plot_field(
     import numpy as np
     import pandas as pd
 
-    from .engine import Engine
-    from .loading import scenario_from_dict
-    from .plots import field_png
+    from .sim.engine import Engine
+    from .config.loading import scenario_from_dict
+    from .outputs.plots import field_png
 
     sc = load_scenario(scenario, set_)
     tz = sc.site.timezone
@@ -431,7 +431,7 @@ def plot_field(
         data = sc.to_dict()
         data["simulation"].update(start=f"{date:%Y-%m-%d}", duration_days=1)
         sc = scenario_from_dict(data, source=str(scenario))
-        from .loading import check_input_files
+        from .config.loading import check_input_files
 
         check_input_files(sc, str(scenario))
         index = 0
@@ -454,11 +454,11 @@ def plot_control(
     """Draw the speed loop over one move of a run: duty cycle, speed and rail power over time."""
     import pandas as pd
 
-    from . import motor as mot
-    from .loading import scenario_from_dict
-    from .output import read_metadata
-    from .plots import control_png, moves_from_events
-    from .wire import WireGeometry
+    from .hardware import motor as mot
+    from .config.loading import scenario_from_dict
+    from .outputs.writer import read_metadata
+    from .outputs.plots import control_png, moves_from_events
+    from .hardware.wire import WireGeometry
 
     ev_path = run_dir / "events.parquet"
     if not ev_path.is_file():
@@ -487,7 +487,7 @@ def report(
 ) -> int:
     """Write a self-contained HTML report of a finished run: SOC and voltage, energy per day, position
     over the power field, the STS searches' convergence, the summary."""
-    from .report import write_report
+    from .outputs.report import write_report
 
     path = write_report(run_dir, out)
     _console().print(f"wrote {path}", markup=False)

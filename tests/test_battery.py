@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import raccoonsim
-from raccoonsim import battery as bat
-from raccoonsim.scenario import Battery
+from raccoonsim.hardware import battery as bat
+from raccoonsim.schema.scenario import Battery
 
 CSV = Path(raccoonsim.__file__).parent / "data" / "ocv_2s_li_ion.csv"
 
@@ -527,7 +527,7 @@ def test_against_solve_ivp_with_two_rc_pairs_and_every_effect():
 def test_a_long_cv_step_keeps_the_energy_identity_and_the_voltage_limit(dt_s):
     # near full the CV fixed point i -> OCV mean -> i has a loop gain dOCV/dSOC * dt / (Q R) > 1
     # for long steps, so plain iteration oscillates; the step must still be self-consistent
-    from raccoonsim.scenario import Scenario
+    from raccoonsim.schema.scenario import Scenario
 
     p = bat.BatteryParams.from_scenario(Scenario().battery)
     st = bat.BatteryState.initial(p, 0.9695)

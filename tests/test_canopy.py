@@ -19,14 +19,15 @@ import yaml
 from scipy.integrate import quad
 
 import raccoonsim
-from raccoonsim import canopy as can
-from raccoonsim import field as fld
-from raccoonsim import solar
+from raccoonsim.environment import canopy as can
+from raccoonsim.environment import field as fld
 from raccoonsim.cli import main
 from raccoonsim.errors import ScenarioError
-from raccoonsim.loading import load_scenario, scenario_from_dict
-from raccoonsim.scenario import Canopy, Scenario, Wire
+from raccoonsim.config.loading import load_scenario, scenario_from_dict
+from raccoonsim.schema.scenario import Canopy, Scenario, Wire
 from _util import one_line_error
+from raccoonsim.hardware import panel
+from raccoonsim.environment import weather
 
 
 def _raster(top, base, *, x0=0.0, y0=0.0, cell=1.0, lad=1.0, g=0.5, lad_grid=None, opaque=None):
@@ -479,7 +480,7 @@ def test_point_under_a_crown_is_shaded_at_noon_and_a_far_one_is_not(chm_fields):
     sc, pf, _ = chm_fields["tif"]
     # solar noon on 21 June at longitude -117.84: ~12:53 PDT (see test_physics)
     noon = pd.DatetimeIndex([pd.Timestamp("2025-06-21 12:53", tz="America/Los_Angeles")])
-    sun = solar.sun_and_clear_sky(sc, noon)
+    sun = weather.sun_and_clear_sky(sc, noon)
     assert abs(sun.azimuth_deg[0] - 180.0) < 10.0 and sun.elevation_deg[0] > 75.0
     xyz = pf.points_xyz
     # under crown 1: the wire point nearest (15, 15) local, horizontally 15 sqrt 2 = 21.2 m from A
@@ -892,18 +893,18 @@ def _pvlib_cec_pmp(e, t):
 
 
 def test_cec_panel_at_stc_and_hotter():
-    p_stc = solar.pv_cec_power_w(np.array([1000.0]), np.array([25.0]), 2.0, MODULE)[0]
+    p_stc = panel.pv_cec_power_w(np.array([1000.0]), np.array([25.0]), 2.0, MODULE)[0]
     assert p_stc == pytest.approx(2.0, rel=1e-6)
     e = np.array([1000.0, 1000.0, 800.0, 400.0, 100.0])
     t = np.array([25.0, 55.0, 45.0, 30.0, 20.0])
-    got = solar.pv_cec_power_w(e, t, 2.0, MODULE)
+    got = panel.pv_cec_power_w(e, t, 2.0, MODULE)
     # pvlib's single-diode model (Lambert W, not the code's Newton), scaled to 2 W at STC
     want = 2.0 * _pvlib_cec_pmp(e, t) / _pvlib_cec_pmp([1000.0], [25.0])[0]
     np.testing.assert_allclose(got, want, rtol=1e-4)
     assert got[1] < 2.0 * 0.95  # 30 K hotter: a few tenths of a percent per kelvin lost
-    assert np.all(np.diff(solar.pv_cec_power_w(np.full(4, 900.0), np.array([10.0, 25.0, 40.0, 60.0]), 2.0,
+    assert np.all(np.diff(panel.pv_cec_power_w(np.full(4, 900.0), np.array([10.0, 25.0, 40.0, 60.0]), 2.0,
                                                MODULE)) < 0)
-    assert solar.pv_cec_power_w(np.array([0.0]), np.array([25.0]), 2.0, MODULE)[0] == 0.0
+    assert panel.pv_cec_power_w(np.array([0.0]), np.array([25.0]), 2.0, MODULE)[0] == 0.0
 
 
 def test_cec_open_sky_day_close_to_pvwatts():
@@ -927,10 +928,10 @@ def test_unknown_cec_module_is_a_validation_error():
 
 
 def test_the_sky_view_is_cached_beside_the_shading_table(tmp_path, monkeypatch):
-    from raccoonsim import canopy as cm
+    from raccoonsim.environment import canopy as cm
 
     monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
-    from raccoonsim.scenario import Scenario
+    from raccoonsim.schema.scenario import Scenario
 
     sc = Scenario()
     raster = cm.canopy_for_scenario(sc.canopy, sc.wire, np.random.default_rng(2))

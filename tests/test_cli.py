@@ -273,7 +273,7 @@ def test_plot_field_draws_the_day_asked_for(tmp_path, capsys):
 
 def test_plot_field_shows_the_runs_own_day(monkeypatch, tmp_path):
     """Inside the run the figure is that day of the run's field (same clouds); outside, the day alone."""
-    from raccoonsim import plots
+    from raccoonsim.outputs import plots
 
     seen = {}
 
@@ -288,8 +288,8 @@ def test_plot_field_shows_the_runs_own_day(monkeypatch, tmp_path):
     assert main(["plot", "field", str(DEFAULT), "--day", "2025-09-05", "--out", str(tmp_path / "b.png")] + args) == 0
     inside, alone = seen[str(tmp_path / "a.png")], seen[str(tmp_path / "b.png")]
     # 5 June is day 4 of the run: the figure is the field the engine simulates that day
-    from raccoonsim.engine import Engine
-    from raccoonsim.loading import load_scenario
+    from raccoonsim.sim.engine import Engine
+    from raccoonsim.config.loading import load_scenario
 
     engine = Engine(load_scenario(DEFAULT, args[1::2]))
     want = engine.field.day(4)
@@ -311,7 +311,7 @@ def test_plot_field_bad_day_is_one_line_exit_2(day, tmp_path, capsys):
 
 # ---- raccoonsim plot control ---------------------------------------------------------------
 def test_moves_are_read_off_the_decision_rows():
-    from raccoonsim.plots import moves_from_events
+    from raccoonsim.outputs.plots import moves_from_events
 
     ev = pd.DataFrame({"t_s": [0.0, 10.0, 20.0, 30.0, 40.0], "position_m": [1.0, 1.0, 3.5, 2.0, np.nan]})
     assert moves_from_events(ev) == [(10.0, 1.0, 3.5), (20.0, 3.5, 2.0)]
@@ -370,7 +370,7 @@ IMPOSSIBLE = {
 
 @pytest.mark.parametrize("case", sorted(IMPOSSIBLE))
 def test_impossible_physics_is_one_line_before_the_run_starts(case, tmp_path, capsys, monkeypatch):
-    from raccoonsim import engine
+    from raccoonsim.sim import engine
 
     def no_run(*args, **kwargs):
         raise AssertionError("the run started")
@@ -396,7 +396,7 @@ def test_impossible_physics_in_the_file_blames_the_file(tmp_path, capsys):
 # ---- a failed run: one line, exit 3, no DIR/ and no DIR.partial/ --------------------------------
 def _fail_on_day(monkeypatch, day: int, make_bad):
     """Patch the writer so that its ``day``-th write_day (counted from 1) gets ``make_bad(columns)``."""
-    from raccoonsim.output import RunWriter
+    from raccoonsim.outputs.writer import RunWriter
 
     real = RunWriter.write_day
     calls = {"n": 0}

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raccoonsim import converters as conv
-from raccoonsim.scenario import Scenario
+from raccoonsim.hardware import converters as conv
+from raccoonsim.schema.scenario import Scenario
 
 
 def _params():
@@ -67,7 +67,7 @@ def test_input_floors():
                                    [[0.0, 0.9], [0.2, 0.9]]])
 def test_bad_curves_are_refused(curve):
     from raccoonsim.errors import ScenarioError
-    from raccoonsim.loading import scenario_from_dict
+    from raccoonsim.config.loading import scenario_from_dict
 
     with pytest.raises(ScenarioError) as e:
         scenario_from_dict({"converters": {"boost_curve": curve}})

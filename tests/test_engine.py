@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 import raccoonsim
-from raccoonsim import motor
-from raccoonsim.scenario import Scenario
+from raccoonsim.hardware import motor
+from raccoonsim.schema.scenario import Scenario
 
 
 def test_energy_balance_closes_on_default_28_day_run(sts_run, stationary_run):
@@ -216,16 +216,16 @@ def test_every_grid_row_is_written_once_whatever_the_event_times(speed, step, se
 
 
 def test_each_restart_after_a_brownout_reboots_the_policy(tmp_path, monkeypatch):
-    from raccoonsim import sts
+    from raccoonsim.control import registry
 
     made = []
-    real = sts.make_policy
+    real = registry.make_policy
 
     def counting(*args, **kw):
         made.append(real(*args, **kw))
         return made[-1]
 
-    monkeypatch.setattr(sts, "make_policy", counting)
+    monkeypatch.setattr(registry, "make_policy", counting)
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", [
         "battery.capacity_ah=0.15", "battery.initial_soc=0.4", "simulation.duration_days=3"])
     res = raccoonsim.run(sc, out_dir=tmp_path / "r")
@@ -247,7 +247,7 @@ def test_default_shade_is_calibrated_to_the_papers_reading():
     # around 0.07 W under the shade of the trees", hence its 0.05 W threshold. On the default
     # wire at 14:00 (the paper's trials ran 14:03-14:53) the deepest shade must read about that,
     # above the threshold, and the sunniest spot must be far brighter.
-    from raccoonsim.engine import Engine
+    from raccoonsim.sim.engine import Engine
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml")
     row = Engine(sc).field.day(0).pv_mpp_w[14 * 60]
@@ -278,9 +278,9 @@ def test_energy_is_conserved_through_every_component_at_every_advance(monkeypatc
     """Per integration call: PV drawn = loads + sensor, charger, converter and battery losses + change
     in stored energy; and per component: what the charger delivers is what the battery takes plus
     what the converters draw."""
-    from raccoonsim import battery as bat
-    from raccoonsim import bus as bus_mod
-    from raccoonsim.engine import Engine
+    from raccoonsim.hardware import battery as bat
+    from raccoonsim.power import bus as bus_mod
+    from raccoonsim.sim.engine import Engine
 
     checks = []
     real = bus_mod.PowerBus.advance
@@ -324,8 +324,8 @@ def test_summary_reports_what_the_p_and_o_simulation_gave(sts_run):
 def test_grid_row_integration_matches_a_reference_path_of_one_second_steps(monkeypatch, tmp_path):
     """The fast path (one battery step per grid row, shading cache on) against a straightforward
     reference (one-second battery steps, no cache): same energies within 0.1 %, same decisions."""
-    from raccoonsim import bus as bus_mod
-    from raccoonsim.engine import Engine
+    from raccoonsim.power import bus as bus_mod
+    from raccoonsim.sim.engine import Engine
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", ["simulation.duration_days=3",
                                                                      "battery.capacity_ah=0.6"])
@@ -357,8 +357,8 @@ def test_rows_taken_ahead_of_the_clock_equal_row_by_row_stepping(overrides, monk
     them as the clock passes; a move drops the rest. Rows, events and totals must be those of
     stepping row by row (which splits a row at every wake-up: differences are round-off and
     that split, ~1e-7)."""
-    from raccoonsim import bus as bus_mod
-    from raccoonsim.engine import Engine
+    from raccoonsim.power import bus as bus_mod
+    from raccoonsim.sim.engine import Engine
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", ["simulation.duration_days=3"] + overrides)
     monkeypatch.setattr(bus_mod.PowerBus, "deferred", False)  # the clock-driven path (deferred: below)
@@ -391,8 +391,8 @@ def test_deferred_integration_equals_integrating_as_the_clock_goes(overrides, st
     goes. Where no charge limit binds, only round-off differs ("no-limit"); where the pack
     fills, the row-by-row path also splits CV-limited rows at each wake-up, which changes the
     CV taper's discretisation (first order in the step): totals within 1e-3, same decisions."""
-    from raccoonsim import bus as bus_mod
-    from raccoonsim.engine import Engine
+    from raccoonsim.power import bus as bus_mod
+    from raccoonsim.sim.engine import Engine
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", ["simulation.duration_days=3"] + overrides)
     deferred = Engine(sc).run(tmp_path / "a")
@@ -434,8 +434,8 @@ def test_the_deferred_bound_never_lets_a_load_be_refused(monkeypatch):
     """Every time the bus enters deferred integration, the worst case it allows (no sun, the
     heaviest draw) must keep the pack above the converters' floors: integrate that worst case
     with the battery model itself and check the floor is not reached."""
-    from raccoonsim import bus as bus_mod
-    from raccoonsim.stretch import run_path
+    from raccoonsim.power import bus as bus_mod
+    from raccoonsim.hardware.stretch import run_path
 
     seen = []
     real = bus_mod.PowerBus._fast_enter
@@ -488,7 +488,7 @@ def test_available_power_is_the_linear_interpolation_of_the_field_row():
 def test_the_mppt_backs_off_to_what_a_full_pack_accepts():
     """A full pack (accepts 0 W) with 0.2 W of loads and a 90 % charger: the panel gives
     0.2 / 0.9 W, and a shunt that lost 11 mW at 2 W loses (0.2222 / 2)^2 of that."""
-    from raccoonsim.bus import _back_off
+    from raccoonsim.power.bus import _back_off
 
     panel, shunt = _back_off(0.0, 0.2, 1.8, 0.011, 5.9, 0.9)
     scale = (0.2 / 0.9) / 2.0

@@ -38,7 +38,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from raccoonsim.cli import main
-from raccoonsim.scenario import Scenario, _field_model
+from raccoonsim.schema.scenario import Scenario, field_model
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -50,7 +50,7 @@ def _paths(model=Scenario, prefix=""):
     from typing import get_origin
 
     for name in model.model_fields:
-        sub = _field_model(model, name)
+        sub = field_model(model, name)
         if get_origin(model.model_fields[name].annotation) is list:
             sub = None  # a list of sections (mission.stations): a key, its entries mutated whole
         if sub is None:

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 import raccoonsim
-from raccoonsim.mission import need_until_sun_j, next_sun_s, should_start, task_energy_j
+from raccoonsim.sim.mission import need_until_sun_j, next_sun_s, should_start, task_energy_j
 
 ROOT = Path(__file__).resolve().parents[1]
 MON = str(ROOT / "scenarios" / "crystal-cove-monitoring.yaml")
@@ -26,7 +26,7 @@ def test_the_barrier_by_hand():
 
 
 def test_a_tasks_predicted_energy_by_hand():
-    from raccoonsim.scenario import Mission
+    from raccoonsim.schema.scenario import Mission
 
     m = Mission(sample_duration_s=100, sample_power_w=0.5, radio_energy_j=30, radio_power_w=1.5)
     # a move costs 10 s and 2 J per metre; the converter draws 1.25 W per W of payload

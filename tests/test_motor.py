@@ -14,10 +14,11 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq, fsolve
 
-from raccoonsim import motor as mot
-from raccoonsim import wire as wire_mod
-from raccoonsim.scenario import Robot, Wire
-from raccoonsim.wire import WireGeometry
+from raccoonsim.hardware import motor as mot
+from raccoonsim.hardware import wire as wire_mod
+from raccoonsim.schema.geometry import catenary_length_m
+from raccoonsim.schema.scenario import Robot, Wire
+from raccoonsim.hardware.wire import WireGeometry
 
 G = 9.80665
 DEG40 = math.radians(40.0)
@@ -361,7 +362,7 @@ def test_length_given_solves_the_span():
     g = WireGeometry.from_wire(w)
     assert g.span_m == pytest.approx(30.0, rel=1e-9)
     assert g.length_m == pytest.approx(length, rel=1e-12)
-    assert wire_mod.catenary_length_m(30.0, 0.0, 1.0) == pytest.approx(length, rel=1e-12)
+    assert catenary_length_m(30.0, 0.0, 1.0) == pytest.approx(length, rel=1e-12)
 
 
 def test_sloped_sagging_wire_has_an_inner_lowest_point_when_the_sag_is_large():

@@ -1,7 +1,7 @@
 """P&O MPPT on the single-diode curve, and the INA219 sensor.
 
 Expected values come from pvlib called directly here (the CEC parameters from pvlib's own
-database, not from raccoonsim.solar), from the three-level P&O limit cycle worked out by
+database, not from raccoonsim.environment.solar), from the three-level P&O limit cycle worked out by
 hand, from the quadratic expansion of P(V) at the MPP, from the datasheet's LSBs and ranges,
 and from the exact moments of a rounded Gaussian.
 """
@@ -15,8 +15,9 @@ import pvlib
 import pytest
 from scipy import stats
 
-from raccoonsim import mppt, sensors
-from raccoonsim.scenario import Mppt, Panel, Sensor
+from raccoonsim.hardware import mppt
+from raccoonsim.hardware import sensors
+from raccoonsim.schema.scenario import Mppt, Panel, Sensor
 
 MODULE = "Lumeta_LEF028B"
 PEAK_W = 2.0
@@ -103,7 +104,7 @@ def test_current_scaling_is_paralleling_cells():
 
 
 def test_mpp_equals_the_fields_cec_power():
-    from raccoonsim.solar import pv_cec_power_w
+    from raccoonsim.hardware.panel import pv_cec_power_w
 
     e = np.array([5.0, 80.0, 1000.0])
     t = np.array([15.0, 30.0, 25.0])
@@ -393,7 +394,7 @@ def test_ideal_sensor_and_panel_power():
 
 
 def test_po_characteristics_are_cached_on_disk(tmp_path, monkeypatch):
-    from raccoonsim import mppt
+    from raccoonsim.hardware import mppt
 
     monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
     args = ("Lumeta_LEF028B", 2.0, 0.05, 0.002, (20.0, 1000.0), 25.0)
@@ -421,8 +422,8 @@ def test_po_characteristics_are_cached_on_disk(tmp_path, monkeypatch):
 
 
 def test_shunt_loss_is_i_squared_r():
-    from raccoonsim import sensors
-    from raccoonsim.scenario import Sensor
+    from raccoonsim.hardware import sensors
+    from raccoonsim.schema.scenario import Sensor
 
     p = sensors.Ina219Params.from_scenario(Sensor())
     # 2 W at 5.97 V: I = 0.33501 A, I^2 R = 0.112232 * 0.1 = 0.0112232 W
@@ -436,7 +437,7 @@ def test_shunt_loss_is_i_squared_r():
 def test_one_reading_in_floats_equals_the_array_reading():
     """read_panel_power of floats (the engine's path) equals the array path reading for
     reading, with the same draws from the same generator (saturation included)."""
-    from raccoonsim.scenario import Sensor
+    from raccoonsim.schema.scenario import Sensor
 
     rng = np.random.default_rng(3)
     powers = np.concatenate([rng.uniform(0.0, 2.5, 300), [0.0, 1e-6, 40.0]])

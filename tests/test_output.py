@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import raccoonsim
-from raccoonsim.output import read_metadata
+from raccoonsim.outputs.writer import read_metadata
 
 TS_REQUIRED = ["time", "position_m", "pv_power_w", "harvested_power_w", "load_power_w", "motor_power_w",
                "battery_voltage_v", "soc", "state"]
@@ -112,7 +112,7 @@ def test_provenance_names_the_input_files_with_their_hashes(tmp_path):
     import hashlib
 
     import raccoonsim
-    from raccoonsim.output import read_metadata
+    from raccoonsim.outputs.writer import read_metadata
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / "greensboro-deciduous-year.yaml"
     sc = raccoonsim.load_scenario(path, ["simulation.step_s=900"], days=1)
@@ -132,7 +132,7 @@ def _no_constant(name: str):
 def _day(n: int = 4) -> dict:
     import numpy as np
 
-    from raccoonsim.output import TIMESERIES_COLUMNS
+    from raccoonsim.outputs.writer import TIMESERIES_COLUMNS
 
     cols = {name: np.linspace(0.1, 0.4, n) for name, _ in TIMESERIES_COLUMNS}
     cols["time"] = pd.date_range("2025-06-01", periods=n, freq="60s", tz="America/Los_Angeles")
@@ -153,7 +153,7 @@ def _event(**kw) -> dict:
 @pytest.mark.parametrize("column, value", [("pv_power_w", float("nan")), ("soc", float("inf")),
                                            ("battery_voltage_v", float("-inf")), ("t_s", float("nan"))])
 def test_the_writer_refuses_nan_or_infinity_in_a_time_series_column(column, value, tmp_path):
-    from raccoonsim.output import OutputError, RunWriter
+    from raccoonsim.outputs.writer import OutputError, RunWriter
 
     w = RunWriter(tmp_path, "America/Los_Angeles", {})
     good = _day()
@@ -170,7 +170,7 @@ def test_the_writer_refuses_nan_or_infinity_in_a_time_series_column(column, valu
 def test_an_event_without_a_value_is_written_as_null_never_as_nan(tmp_path):
     import pyarrow.compute as pc
 
-    from raccoonsim.output import OutputError, RunWriter
+    from raccoonsim.outputs.writer import OutputError, RunWriter
 
     w = RunWriter(tmp_path, "America/Los_Angeles", {})
     nan = float("nan")
@@ -192,7 +192,7 @@ def test_an_event_without_a_value_is_written_as_null_never_as_nan(tmp_path):
 
 
 def test_a_completed_runs_summary_must_be_finite_an_interrupted_ones_may_be_null(tmp_path):
-    from raccoonsim.output import OutputError, RunWriter
+    from raccoonsim.outputs.writer import OutputError, RunWriter
 
     w = RunWriter(tmp_path / "a", "America/Los_Angeles", {})
     with pytest.raises(OutputError, match="summary min_voltage_v is inf"):
@@ -209,7 +209,7 @@ def test_a_run_writes_no_nan_or_infinity(sts_run, stationary_run):
     and the only missing values are the nulls of the event columns that may have none."""
     import numpy as np
 
-    from raccoonsim.output import EVENT_OPTIONAL
+    from raccoonsim.outputs.writer import EVENT_OPTIONAL
 
     for _, res in (sts_run, stationary_run):
         ts = pq.read_table(res.out_dir / "timeseries.parquet")

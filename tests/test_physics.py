@@ -12,14 +12,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from raccoonsim import battery as bat
-from raccoonsim import canopy as can
-from raccoonsim import converters as conv
-from raccoonsim import field as fld
-from raccoonsim import motor as mot
-from raccoonsim import mppt
-from raccoonsim import solar
-from raccoonsim.scenario import Battery, Canopy, Scenario, Wire
+from raccoonsim.hardware import battery as bat
+from raccoonsim.environment import canopy as can
+from raccoonsim.hardware import converters as conv
+from raccoonsim.environment import field as fld
+from raccoonsim.hardware import motor as mot
+from raccoonsim.hardware import mppt
+from raccoonsim.environment import solar
+from raccoonsim.schema.scenario import Battery, Canopy, Scenario, Wire
+from raccoonsim.hardware import panel
+from raccoonsim.environment import weather
 
 G = 9.80665
 
@@ -29,13 +31,13 @@ G = 9.80665
 # =====================================================================================
 def test_pv_dc_power_at_stc_is_peak_power():
     # P = P_stc * E/1000 * (1 + gamma (T - 25)) = 2.0 * 1 * (1 + 0) = 2.0
-    p = solar.pv_dc_power_w(np.array([1000.0]), np.array([25.0]), 2.0, -0.004)
+    p = panel.pv_dc_power_w(np.array([1000.0]), np.array([25.0]), 2.0, -0.004)
     assert p[0] == pytest.approx(2.0, rel=1e-12)
 
 
 def test_pv_dc_power_half_sun_hot_cell():
     # P = 2.0 * 500/1000 * (1 + (-0.004)(35 - 25)) = 2.0 * 0.5 * (1 - 0.04) = 0.96
-    p = solar.pv_dc_power_w(np.array([500.0]), np.array([35.0]), 2.0, -0.004)
+    p = panel.pv_dc_power_w(np.array([500.0]), np.array([35.0]), 2.0, -0.004)
     assert p[0] == pytest.approx(2.0 * 0.5 * (1 - 0.04), rel=1e-12)
     assert p[0] == pytest.approx(0.96, rel=1e-12)
 
@@ -45,7 +47,7 @@ def test_pv_dc_power_never_negative():
     # Zero and negative irradiance also give 0, never a negative number.
     e = np.array([1000.0, 0.0, -10.0, 200.0])
     t = np.array([400.0, 25.0, 25.0, 25.0])
-    p = solar.pv_dc_power_w(e, t, 2.0, -0.004)
+    p = panel.pv_dc_power_w(e, t, 2.0, -0.004)
     assert np.all(p >= 0.0)
     assert p[0] == 0.0 and p[1] == 0.0 and p[2] == 0.0
     # 2.0 * 200/1000 = 0.4
@@ -57,13 +59,13 @@ def test_cell_temperature_faiman(e, t_air, wind):
     # Faiman: T_cell = T_air + E / (25 + 6.84 * wind)
     # e.g. 800 W/m2, 20 C, 1 m/s: 20 + 800 / 31.84 = 45.1256...
     expected = t_air + e / (25.0 + 6.84 * wind)
-    got = solar.cell_temperature_c(np.array([e]), t_air, wind)
+    got = panel.cell_temperature_c(np.array([e]), t_air, wind)
     assert got[0] == pytest.approx(expected, rel=1e-9)
 
 
 def test_cell_temperature_value_by_hand():
     # 20 + 800 / (25 + 6.84) = 20 + 800 / 31.84 = 20 + 25.12562814 = 45.12562814
-    got = solar.cell_temperature_c(np.array([800.0]), 20.0, 1.0)
+    got = panel.cell_temperature_c(np.array([800.0]), 20.0, 1.0)
     assert got[0] == pytest.approx(45.12562814, abs=1e-6)
 
 
@@ -78,7 +80,7 @@ def _solar_noon_and_midnight_june21():
 
 def test_sun_elevation_at_solstice_noon():
     sc = Scenario()
-    sun = solar.sun_and_clear_sky(sc, _solar_noon_and_midnight_june21())
+    sun = weather.sun_and_clear_sky(sc, _solar_noon_and_midnight_june21())
     # Noon elevation = 90 - latitude + declination = 90 - 33.574 + 23.44 = 79.866 deg
     # (declination at the June solstice ~ the obliquity 23.44 deg; refraction at 80 deg is
     # ~0.003 deg; a couple of minutes off noon changes the elevation by < 0.01 deg).
@@ -93,7 +95,7 @@ def test_sun_elevation_at_solstice_noon():
 
 def test_no_irradiance_at_local_midnight():
     sc = Scenario()
-    sun = solar.sun_and_clear_sky(sc, _solar_noon_and_midnight_june21())
+    sun = weather.sun_and_clear_sky(sc, _solar_noon_and_midnight_june21())
     # Midnight elevation = -(90 - 33.574 - 23.44) = -32.986 deg: well below the horizon
     assert sun.elevation_deg[1] == pytest.approx(-(90.0 - 33.574 - 23.44), abs=0.5)
     assert sun.ghi_w_m2[1] == 0.0
@@ -354,7 +356,7 @@ def test_open_sky_field_uniform_and_dark_at_night():
     assert np.all(night == 0.0)
     # noon value by the chain of formulas: horizontal panel, E = DNI cos z + DHI;
     # T_cell = 20 + E / (25 + 6.84 * 1); P = 2.0 * E/1000 * (1 - 0.004 (T_cell - 25))
-    sun = solar.sun_and_clear_sky(sc, _solar_noon_and_midnight_june21())
+    sun = weather.sun_and_clear_sky(sc, _solar_noon_and_midnight_june21())
     e = sun.dni_w_m2[0] * math.cos(math.radians(sun.zenith_deg[0])) + sun.dhi_w_m2[0]
     t_cell = 20.0 + e / (25.0 + 6.84 * 1.0)
     p = 2.0 * e / 1000.0 * (1.0 - 0.004 * (t_cell - 25.0))
@@ -381,7 +383,7 @@ def test_open_sky_day_field_uniform():
 # =====================================================================================
 def test_mppt_tracked_power_ideal():
     # model ideal: 0.98 * 1.5 W = 1.47 W, whatever the light
-    from raccoonsim.scenario import Mppt, Panel
+    from raccoonsim.schema.scenario import Mppt, Panel
 
     mp = mppt.MpptParams.from_scenario(Mppt(model="ideal", tracking_efficiency=0.98), Panel())
     assert float(mppt.tracked_power_at_w(1.5, mp)) == pytest.approx(1.47, rel=1e-12)
@@ -753,7 +755,7 @@ def test_step_energy_balance_exact_across_a_knot(bp_r0):
 # ---- analytic checks of the canopy against a uniform slab of foliage ------------------------
 def _slab(base_m=10.0, top_m=12.0, half_width_m=400.0, cell_m=1.0, lad=1.0, g=0.5):
     n = int(2 * half_width_m / cell_m)
-    from raccoonsim.canopy import CanopyRaster
+    from raccoonsim.environment.canopy import CanopyRaster
 
     return CanopyRaster(x0_m=-half_width_m, y0_m=-half_width_m, cell_size_m=cell_m,
                         top_m=np.full((n, n), top_m), base_m=np.full((n, n), base_m),
@@ -762,7 +764,7 @@ def _slab(base_m=10.0, top_m=12.0, half_width_m=400.0, cell_m=1.0, lad=1.0, g=0.
 
 @pytest.mark.parametrize("elevation_deg", [90.0, 60.0, 30.0, 15.0])
 def test_beam_through_a_slab_follows_beer_lambert_with_the_slant_path(elevation_deg):
-    from raccoonsim.canopy import beam_transmittance
+    from raccoonsim.environment.canopy import beam_transmittance
 
     # a 2 m thick slab 2 m above the point: path = 2 / sin(el); tau = G * LAD * path
     raster = _slab()
@@ -777,7 +779,7 @@ def test_beam_through_a_slab_follows_beer_lambert_with_the_slant_path(elevation_
 def test_sky_view_under_a_slab_matches_the_exponential_integral():
     from scipy.special import expn
 
-    from raccoonsim.canopy import sky_view_fraction
+    from raccoonsim.environment.canopy import sky_view_fraction
 
     # cosine-weighted transmittance of an isotropic sky through a slab of optical depth tau:
     # (1/pi) * int exp(-tau / cos t) cos t dOmega = 2 * E3(tau)   (Chandrasekhar 1960, ch. 1)
@@ -790,7 +792,7 @@ def test_sky_view_under_a_slab_matches_the_exponential_integral():
 
 
 def test_charger_inverse_and_loss_by_hand():
-    from raccoonsim import mppt
+    from raccoonsim.hardware import mppt
 
     # 1.2 W from the panel at 90 %: 1.08 W toward the battery, 0.12 W lost; and back again
     assert mppt.battery_side_w(1.2, 0.9) == pytest.approx(1.08)

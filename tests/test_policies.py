@@ -17,9 +17,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from raccoonsim import sts
-from raccoonsim.policies import plan_day
-from raccoonsim.scenario import Policy
+from raccoonsim.control import protocol, registry
+from raccoonsim.control.planning import plan_day
+from raccoonsim.schema.scenario import Policy
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
@@ -42,15 +42,15 @@ class TimedFake:
     def _step(self):
         cmd = self.gen.send(self.reply)
         self.log.append(cmd)
-        if isinstance(cmd, sts.Measure):
+        if isinstance(cmd, protocol.Measure):
             self.reply = float(self.profile(self.x, self.t))
             self.readings.append((self.t, self.x, self.reply))
-        elif isinstance(cmd, sts.Move):
+        elif isinstance(cmd, protocol.Move):
             dur = 60.0 * abs(cmd.target_m - self.x)
             self.energy_j += dur * self.profile((self.x + cmd.target_m) / 2.0, self.t + dur / 2.0)
             self.t += dur
             self.x = self.reply = cmd.target_m
-        elif isinstance(cmd, sts.Wait):
+        elif isinstance(cmd, protocol.Wait):
             n = max(1, int(cmd.duration_s // 60.0))
             self.energy_j += sum(cmd.duration_s / n * self.profile(self.x, self.t + (k + 0.5) * cmd.duration_s / n)
                                  for k in range(n))
@@ -63,7 +63,7 @@ class TimedFake:
         start = len(self.log)
         for _ in range(max_commands):
             cmd = self._step()
-            if isinstance(cmd, sts.Wait) and cmd.duration_s == duration_s:
+            if isinstance(cmd, protocol.Wait) and cmd.duration_s == duration_s:
                 return self.log[start:]
         raise AssertionError(f"no Wait({duration_s}) came")
 
@@ -78,11 +78,11 @@ def gaussian(peak, amp=0.9):
 
 
 def moves(cmds):
-    return [c.target_m for c in cmds if isinstance(c, sts.Move)]
+    return [c.target_m for c in cmds if isinstance(c, protocol.Move)]
 
 
 def sweep_policy(start, **kw):
-    return sts.make_policy(Policy(kind="periodic_sweep", **kw), L, start)
+    return registry.make_policy(Policy(kind="periodic_sweep", **kw), L, start)
 
 
 # ---- periodic_sweep ------------------------------------------------------------------------
@@ -98,8 +98,8 @@ def test_sweep_visits_whole_wire_and_parks_at_best_reading():
     assert bot.x == pytest.approx(17.0, abs=1e-9)
     # every move is followed by the MPPT wait before its reading
     for a, b, c in zip(cmds, cmds[1:], cmds[2:]):
-        if isinstance(a, sts.Move) and a is not cmds[-2]:
-            assert b == sts.Wait(pol.p.wait_s) and isinstance(c, sts.Measure)
+        if isinstance(a, protocol.Move) and a is not cmds[-2]:
+            assert b == protocol.Wait(pol.p.wait_s) and isinstance(c, protocol.Measure)
     assert pol.x_best_m == pytest.approx(17.0) and pol.g_best_w == pytest.approx(gaussian(17.3)(17.0, 0))
 
 
@@ -131,13 +131,13 @@ def test_sweep_sleeps_at_night_and_sweeps_in_the_morning():
     bot = TimedFake(pol, lambda x, t: gaussian(17.3)(x, t) if light["on"] else 0.01)
     for _ in range(3):
         assert moves(bot.until_wait(900.0)) == []
-        assert pol.state == sts.State.SLEEP
+        assert pol.state == protocol.State.SLEEP
     light["on"] = True
     cmds = bot.until_wait(3600.0)
     assert len(moves(cmds)) == 32 and pol.sweeps == 1
     # parked: the next thing after the hour's wait is one reading, then a new sweep
     cmds = bot.until_wait(3600.0)
-    assert isinstance(cmds[0], sts.Measure) and pol.sweeps == 2
+    assert isinstance(cmds[0], protocol.Measure) and pol.sweeps == 2
 
 
 # ---- the oracle's dynamic programme --------------------------------------------------------
@@ -344,7 +344,7 @@ def _fleck_world():
 
 
 def _fleck_clock(box):
-    from raccoonsim.policies import Clock
+    from raccoonsim.control.protocol import Clock
 
     sun_deg, peak_m, profile = _fleck_world()
 
@@ -358,7 +358,7 @@ def _fleck_clock(box):
 def test_shade_map_explores_the_first_day_then_follows_the_fleck_on_its_map():
     box = {}
     clock, peak_m, profile = _fleck_clock(box)
-    pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=clock)
+    pol = registry.make_policy(Policy(kind="shade_map"), L, 2.0, clock=clock)
     bot = box["bot"] = TimedFake(pol, profile)
     bot.run_until(DAY_S)
     explored_day1, plans_day1 = pol.explore_readings, pol.plans
@@ -380,7 +380,7 @@ def test_shade_map_explores_the_first_day_then_follows_the_fleck_on_its_map():
 
 
 def test_predict_map_interpolates_each_position_in_time_of_day():
-    from raccoonsim.policies import predict_map
+    from raccoonsim.control.shade_map import predict_map
 
     val = np.full((4, 3), np.nan)
     tod = np.zeros((4, 3))
@@ -400,14 +400,15 @@ def test_shade_map_scales_an_earlier_days_reading_by_the_clear_sky_now():
     09:00 with the sun 30 deg up predicts 0.5 * GHI(40) / GHI(30) W today at 09:00 with it 40 deg
     up (as the morning sun climbs earlier in spring), 0.5 W with it 30 deg up again, and 0 with the
     sun down; a reading with the sun down leaves the map as it was."""
-    from raccoonsim.policies import Clock, clear_sky_ghi_w_m2
+    from raccoonsim.control.protocol import Clock
+    from raccoonsim.control.shade_map import clear_sky_ghi_w_m2
 
     ghi = lambda el: float(clear_sky_ghi_w_m2(el))  # noqa: E731
     for el_today, want in ((40.0, 0.5 * ghi(40.0) / ghi(30.0)), (30.0, 0.5), (-2.0, 0.0)):
         box = {"t": 9 * 3600.0}
         clock = Clock(lambda: box["t"], lambda t: (180.0, 30.0 if t < 86400.0 else el_today),
                       lambda a, b: (60.0 * abs(b - a), 12.0 * abs(b - a)))
-        pol = sts.make_policy(Policy(kind="shade_map"), L, 10.0, clock=clock)
+        pol = registry.make_policy(Policy(kind="shade_map"), L, 10.0, clock=clock)
         pol.learn(10.0, 0.5)
         assert pol.val[pol._slot(box["t"]), 10] == pytest.approx(0.5 / ghi(30.0))
         box["t"] += 86400.0
@@ -424,7 +425,7 @@ def test_shade_map_reads_every_plan_position_it_passes_on_a_move():
     m (each into the map, a failed reading skipped); from 14.3 m (off the grid) back to 12 m it
     passes 14 and 13 m; a move that stops short ends the walk there."""
     box = {"t": 86400.0 + 9 * 3600.0}
-    pol = sts.make_policy(Policy(kind="shade_map"), L, 10.0, clock=_sunny_clock(box, 40.0))
+    pol = registry.make_policy(Policy(kind="shade_map"), L, 10.0, clock=_sunny_clock(box, 40.0))
     for start, target, readings, want_moves, want_cells, stop_at in (
             (10.0, 14.0, [0.3, None, 0.5], [11.0, 12.0, 13.0, 14.0], [11, 13], None),
             (14.3, 12.0, [0.2, 0.4], [14.0, 13.0, 12.0], [13, 14], None),
@@ -436,10 +437,10 @@ def test_shade_map_reads_every_plan_position_it_passes_on_a_move():
         try:
             while True:
                 cmd = gen.send(reply)
-                if isinstance(cmd, sts.Move):
+                if isinstance(cmd, protocol.Move):
                     moves.append(cmd.target_m)
                     reply = cmd.target_m if stop_at is None else stop_at
-                elif isinstance(cmd, sts.Measure):
+                elif isinstance(cmd, protocol.Measure):
                     reply = todo.pop(0)
                 else:
                     reply = None
@@ -453,7 +454,7 @@ def test_shade_map_reads_every_plan_position_it_passes_on_a_move():
 def test_clear_sky_ceiling_is_haurwitz_as_pvlib_computes_it():
     import pvlib
 
-    from raccoonsim.policies import clear_sky_ghi_w_m2
+    from raccoonsim.control.shade_map import clear_sky_ghi_w_m2
 
     el = np.array([-5.0, 0.0, 3.0, 20.0, 45.0, 89.0])
     want = pvlib.clearsky.haurwitz(pd.Series(90.0 - el))["ghi"].to_numpy()
@@ -464,8 +465,8 @@ def test_clock_sun_is_within_a_hundredth_of_a_degree_of_the_solar_position():
     import simpy
 
     import raccoonsim
-    from raccoonsim import solar
-    from raccoonsim.engine import Engine
+    from raccoonsim.environment import solar
+    from raccoonsim.sim.engine import Engine
 
     sc = raccoonsim.load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", days=2)
     clock = Engine(sc)._clock(simpy.Environment())
@@ -480,13 +481,13 @@ def test_clock_sun_is_within_a_hundredth_of_a_degree_of_the_solar_position():
 
 def test_shade_map_needs_a_clock_and_never_a_world():
     with pytest.raises(ValueError, match="Clock"):
-        sts.make_policy(Policy(kind="shade_map"), L, 2.0)
-    assert not sts.needs_world("shade_map") and sts.needs_clock("shade_map")
-    assert sts.needs_world("oracle") and not sts.needs_world("paper_sts")
+        registry.make_policy(Policy(kind="shade_map"), L, 2.0)
+    assert not registry.needs_world("shade_map") and registry.needs_clock("shade_map")
+    assert registry.needs_world("oracle") and not registry.needs_world("paper_sts")
 
 
 def _sunny_clock(box, el_deg):
-    from raccoonsim.policies import Clock
+    from raccoonsim.control.protocol import Clock
 
     return Clock(lambda: box["t"], lambda t: (180.0, el_deg), lambda a, b: (60.0 * abs(b - a), 12.0 * abs(b - a)))
 
@@ -496,13 +497,13 @@ def test_shade_map_explores_a_dark_first_morning_and_sleeps_at_night():
     deep shade (below power_threshold_w) starts the walk; with the sun down it sleeps."""
     for el, first_move in ((30.0, True), (-5.0, False)):
         box = {"t": 8 * 3600.0}
-        pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, el))
+        pol = registry.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, el))
         gen = pol.run()
-        assert isinstance(gen.send(None), sts.Measure)
+        assert isinstance(gen.send(None), protocol.Measure)
         cmd = gen.send(0.01)  # deep shade
-        assert isinstance(cmd, sts.Move) is first_move, cmd
+        assert isinstance(cmd, protocol.Move) is first_move, cmd
         if not first_move:
-            assert cmd == sts.Wait(pol.p.check_period_s)
+            assert cmd == protocol.Wait(pol.p.check_period_s)
 
 
 def test_shade_map_plans_a_mapped_dawn_instead_of_sleeping_through_it():
@@ -518,7 +519,7 @@ def test_shade_map_plans_a_mapped_dawn_instead_of_sleeping_through_it():
         gen.send(None)
         cmd = gen.send(0.01)
         assert (pol.plans == 1) is plans, (el, pol.plans)
-        assert (cmd == sts.Wait(pol.p.check_period_s)) is not plans and (pol.state == sts.State.SLEEP) is not plans
+        assert (cmd == protocol.Wait(pol.p.check_period_s)) is not plans and (pol.state == protocol.State.SLEEP) is not plans
 
 
 def test_shade_map_on_a_miss_reads_its_neighbours_then_searches_if_they_miss_too():
@@ -537,7 +538,7 @@ def test_shade_map_on_a_miss_reads_its_neighbours_then_searches_if_they_miss_too
         assert (pol.fallbacks == 1) is searched, (predicted, readings, pol.fallbacks)
         assert ("map_missed" in decisions) is (predicted == 1.0)
         if searched:
-            assert decisions[decisions.index("probe"):].count("probe") == 2 and pol.state == sts.State.SEARCH
+            assert decisions[decisions.index("probe"):].count("probe") == 2 and pol.state == protocol.State.SEARCH
         elif probed:
             assert pol.plans == 2 and pol.position_m != 10.0  # stayed at the neighbour, replanned
 
@@ -545,9 +546,9 @@ def test_shade_map_on_a_miss_reads_its_neighbours_then_searches_if_they_miss_too
 def _mapped_shade_map(box, value_w=1.0, **kw):
     """A shade_map at 09:00 on day 2, at 10 m, whose map says ``value_w`` everywhere all day (from
     yesterday)."""
-    from raccoonsim.policies import clear_sky_ghi_w_m2
+    from raccoonsim.control.shade_map import clear_sky_ghi_w_m2
 
-    pol = sts.make_policy(Policy(kind="shade_map", **kw), L, 10.0, clock=_sunny_clock(box, 40.0))
+    pol = registry.make_policy(Policy(kind="shade_map", **kw), L, 10.0, clock=_sunny_clock(box, 40.0))
     pol.val[:] = value_w / float(clear_sky_ghi_w_m2(40.0))  # the map holds readings / clear-sky GHI
     pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
     pol.day_of[:] = 0
@@ -562,10 +563,10 @@ def _hold_then(pol, box, readings, first_w=1.0):
     gen = pol.run()
     gen.send(None)
     cmd = gen.send(first_w)
-    assert isinstance(cmd, sts.Wait) and pol.plans == 1
+    assert isinstance(cmd, protocol.Wait) and pol.plans == 1
     cmds, todo = [], list(readings)
     while True:
-        if isinstance(cmd, sts.Measure) or pol.state == sts.State.SEARCH and pol.fallbacks:
+        if isinstance(cmd, protocol.Measure) or pol.state == protocol.State.SEARCH and pol.fallbacks:
             if not todo or pol.fallbacks:
                 return cmds, pol
             r = todo.pop(0)
@@ -574,14 +575,14 @@ def _hold_then(pol, box, readings, first_w=1.0):
             continue
         cmds.append(cmd)
         box["t"] += getattr(cmd, "duration_s", 1.0)
-        cmd = gen.send(cmd.target_m if isinstance(cmd, sts.Move) else None)
+        cmd = gen.send(cmd.target_m if isinstance(cmd, protocol.Move) else None)
 
 
 def test_shade_map_probes_its_neighbours_when_a_held_reading_falls_behind():
     """Holding where the map says 1.0 W: a reading of 0.85 W misses by less than drop_fraction
     (0.2, no search) but is 15 % below the best since arriving (more than map_probe_drop 0.1): it
     reads a neighbour; one reading more stays there and replans; neither reading more goes home."""
-    moves = lambda cmds: [c.target_m for c in cmds if isinstance(c, sts.Move)]  # noqa: E731
+    moves = lambda cmds: [c.target_m for c in cmds if isinstance(c, protocol.Move)]  # noqa: E731
     box = {"t": 86400.0 + 9 * 3600.0}
     cmds, pol = _hold_then(_mapped_shade_map(box), box, [0.85, 1.2])
     assert pol.fallbacks == 0 and len(moves(cmds)) == 1 and abs(moves(cmds)[0] - 10.0) == pytest.approx(pol.spacing_m)
@@ -594,24 +595,24 @@ def test_shade_map_probes_its_neighbours_when_a_held_reading_falls_behind():
     for kw, reading in (({"map_probe_drop": 0.0}, 0.85), ({}, 0.95)):  # off, or a drop of only 5 %
         box = {"t": 86400.0 + 9 * 3600.0}
         cmds, pol = _hold_then(_mapped_shade_map(box, **kw), box, [reading])
-        assert moves(cmds) == [] and isinstance(cmds[-1], sts.Wait), (kw, reading, cmds)
+        assert moves(cmds) == [] and isinstance(cmds[-1], protocol.Wait), (kw, reading, cmds)
 
 
 def test_shade_map_exploring_holds_a_sunny_spot_at_most_map_hold_slots():
     for slots in (1, 3):
         box = {"t": 9 * 3600.0}
-        pol = sts.make_policy(Policy(kind="shade_map", map_hold_slots=slots), L, 2.0, clock=_sunny_clock(box, 40.0))
+        pol = registry.make_policy(Policy(kind="shade_map", map_hold_slots=slots), L, 2.0, clock=_sunny_clock(box, 40.0))
         gen = pol.run()
         cmd = gen.send(None)
         waits = 0
         while True:  # every reading is the ceiling itself (the best so far): hold, until the cap
             cmd = gen.send(1.0)
-            if isinstance(cmd, sts.Move):
+            if isinstance(cmd, protocol.Move):
                 break
-            assert cmd == sts.Wait(pol.slot_s)
+            assert cmd == protocol.Wait(pol.slot_s)
             waits += 1
             box["t"] += cmd.duration_s
-            assert isinstance(gen.send(None), sts.Measure)
+            assert isinstance(gen.send(None), protocol.Measure)
         assert waits == slots and pol.explore_readings == slots + 1
 
 
@@ -622,15 +623,15 @@ def test_shade_map_exploring_caps_the_holds_in_a_patch_not_at_a_position():
     patch on its way back from the far end."""
     slots = 3
     box = {"t": 9 * 3600.0}
-    pol = sts.make_policy(Policy(kind="shade_map", map_hold_slots=slots), L, 2.0, clock=_sunny_clock(box, 40.0))
+    pol = registry.make_policy(Policy(kind="shade_map", map_hold_slots=slots), L, 2.0, clock=_sunny_clock(box, 40.0))
     patch = lambda x: 2.0 - 1e-9 <= x <= 8.0 + 1e-9  # noqa: E731
     gen, reply, passes, holds = pol.run(), None, 0, []  # holds: (pass, position)
     direction = 1
     while passes < 2:
         cmd = gen.send(reply)
-        if isinstance(cmd, sts.Measure):
+        if isinstance(cmd, protocol.Measure):
             reply = 1.0 if patch(pol.position_m) else 0.1
-        elif isinstance(cmd, sts.Move):
+        elif isinstance(cmd, protocol.Move):
             if (cmd.target_m - pol.position_m) * direction < 0:
                 passes, direction = passes + 1, -direction
             reply = cmd.target_m
@@ -653,10 +654,10 @@ def test_shade_map_plans_where_yesterday_found_a_near_ceiling_spot_however_thin_
     goes there); if it was dim it explores (the walk)."""
     for yesterday_w, plans in ((1.0, True), (0.1, False)):
         box = {"t": 86400.0 + 9 * 3600.0}
-        pol = sts.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, 40.0))
+        pol = registry.make_policy(Policy(kind="shade_map"), L, 2.0, clock=_sunny_clock(box, 40.0))
         g, slot = 20, pol._slot(box["t"])
         box["t"] -= 86400.0  # learn it yesterday, as the robot would
-        from raccoonsim.policies import clear_sky_ghi_w_m2
+        from raccoonsim.control.shade_map import clear_sky_ghi_w_m2
 
         pol.ratio = 1.0 / float(clear_sky_ghi_w_m2(40.0))  # the ceiling is 1.0 W
         pol.position_m = float(pol.grid_m[g])
@@ -669,4 +670,4 @@ def test_shade_map_plans_where_yesterday_found_a_near_ceiling_spot_however_thin_
         cmd = gen.send(0.05)  # in the shade at 2 m
         assert (pol.plans == 1) is plans and (pol.explore_readings == 0) is plans, (yesterday_w, pol.plans)
         if plans:  # towards it (the plan's moves are an epoch's travel at most)
-            assert isinstance(cmd, sts.Move) and 2.0 < cmd.target_m <= pol.grid_m[g], cmd
+            assert isinstance(cmd, protocol.Move) and 2.0 < cmd.target_m <= pol.grid_m[g], cmd

@@ -191,7 +191,7 @@ def test_the_recreated_field_is_the_runs_own(tmp_path):
     """The report re-creates the first day's field from summary.json alone: the same as the run's
     (seeded clouds and canopy included)."""
     import raccoonsim
-    from raccoonsim.report import recreate_first_day_field
+    from raccoonsim.outputs.report import recreate_first_day_field
 
     path = ROOT / "scenarios" / "crystal-cove-clouds-28d.yaml"
     sc = raccoonsim.load_scenario(path, days=1)

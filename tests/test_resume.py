@@ -107,8 +107,8 @@ def test_resume_refuses_another_scenario_and_keeps_the_days(tmp_path, capsys):
 def test_resume_detects_a_replay_that_does_not_match(tmp_path, capsys):
     """The checkpoint's state hash is checked: a tampered state is refused, not silently joined."""
     from raccoonsim import load_scenario, run
-    from raccoonsim.engine import _sha
-    from raccoonsim.output import provenance
+    from raccoonsim.sim.engine import _sha
+    from raccoonsim.outputs.writer import provenance
 
     partial = tmp_path / "o.partial"
     sc = load_scenario(DEFAULT, days=3)

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from raccoonsim.errors import ScenarioError
-from raccoonsim._gendocs import scenario_docs_markdown
-from raccoonsim.loading import load_scenario, parse_override
-from raccoonsim.scenario import Scenario, _field_model
+from raccoonsim.schema.docs import scenario_docs_markdown
+from raccoonsim.config.loading import load_scenario, parse_override
+from raccoonsim.schema.scenario import Scenario, field_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,7 +24,7 @@ REQUIRED_KEYS = [
 
 def _all_keys(model=Scenario, prefix=""):
     for name, info in model.model_fields.items():
-        sub = _field_model(model, name)
+        sub = field_model(model, name)
         if sub is None:
             yield prefix + name, info
         else:
@@ -33,7 +33,7 @@ def _all_keys(model=Scenario, prefix=""):
 
 def test_docs_are_generated_from_the_schema():
     committed = (ROOT / "docs" / "scenario.md").read_text()
-    assert committed == scenario_docs_markdown(), "run: python -m raccoonsim._gendocs > docs/scenario.md"
+    assert committed == scenario_docs_markdown(), "run: python -m raccoonsim.schema.docs > docs/scenario.md"
 
 
 def test_every_key_has_meaning_unit_and_source():

@@ -8,7 +8,8 @@ import pvlib
 import pytest
 
 import raccoonsim
-from raccoonsim.solar import solar_position
+from raccoonsim.environment.solar import solar_position
+from raccoonsim.hardware import panel
 
 
 def _unit(el_deg, az_deg):
@@ -45,8 +46,8 @@ def test_few_timestamps_are_spa_itself():
 def test_multi_day_chunks_give_the_fields_of_single_days(monkeypatch):
     """The sky is computed for several days at once; clouds are still drawn per day, so each
     day's field must equal the one computed alone."""
-    from raccoonsim.engine import Engine
-    from raccoonsim.field import PowerField
+    from raccoonsim.sim.engine import Engine
+    from raccoonsim.environment.field import PowerField
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-clouds-28d.yaml", days=4)
     pf = Engine(sc).field
@@ -63,18 +64,17 @@ def test_multi_day_chunks_give_the_fields_of_single_days(monkeypatch):
 
 
 def test_the_in_place_cell_temperature_and_pvwatts_are_pvlibs_numbers():
-    """solar.faiman_c and solar.pvwatts_w (the field's in-place versions) give exactly what
+    """panel.faiman_c and panel.pvwatts_w (the field's in-place versions) give exactly what
     cell_temperature_c and pv_dc_power_w (pvlib's faiman and pvwatts_dc) give."""
-    from raccoonsim import solar
 
     rng = np.random.default_rng(3)
     e = rng.uniform(0.0, 1100.0, (50, 7))
     e[::5] = 0.0
     air = rng.uniform(-10.0, 40.0, (50, 1))
     wind = rng.uniform(0.0, 8.0, (50, 1))
-    t_ref = solar.cell_temperature_c(e, air, wind)
-    p_ref = solar.pv_dc_power_w(e, t_ref, 2.0, -0.004)
-    t = solar.faiman_c(e, air, wind, out=np.empty_like(e))
+    t_ref = panel.cell_temperature_c(e, air, wind)
+    p_ref = panel.pv_dc_power_w(e, t_ref, 2.0, -0.004)
+    t = panel.faiman_c(e, air, wind, out=np.empty_like(e))
     assert np.array_equal(t, t_ref)
-    p = solar.pvwatts_w(e.copy(), t, 2.0, -0.004, out=np.empty_like(e))
+    p = panel.pvwatts_w(e.copy(), t, 2.0, -0.004, out=np.empty_like(e))
     assert np.array_equal(p, p_ref)

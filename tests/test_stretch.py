@@ -8,9 +8,9 @@ import timeit
 import numpy as np
 import pytest
 
-from raccoonsim import battery as bat
-from raccoonsim.scenario import Scenario
-from raccoonsim.stretch import run_path, run_stretch
+from raccoonsim.hardware import battery as bat
+from raccoonsim.schema.scenario import Scenario
+from raccoonsim.hardware.stretch import run_path, run_stretch
 
 DT = 60.0
 RTOL = 1e-10
@@ -341,7 +341,7 @@ def test_a_zero_length_step_ends_the_stretch_before_it(p):
 
 
 def test_the_per_step_rc_scan_equals_the_recursion():
-    from raccoonsim.stretch import _rc_path
+    from raccoonsim.hardware.stretch import _rc_path
 
     rng = np.random.default_rng(4)
     i = rng.normal(size=1000)
@@ -381,7 +381,7 @@ def test_the_rc_recursion_by_numpy_scan_equals_scipy_lfilter(monkeypatch):
     # the module's numpy scan against scipy's lfilter (scipy is a test dependency)
     from scipy.signal import lfilter
 
-    from raccoonsim import stretch
+    from raccoonsim.hardware import stretch
 
     i = np.linspace(-0.5, 0.8, 500)
     with_scipy = lfilter(np.array([0.0012]), np.array([1.0, -0.97]), i, zi=np.array([0.97 * 0.01]))[0]
@@ -394,7 +394,7 @@ def test_the_rc_recursion_by_numpy_scan_equals_scipy_lfilter(monkeypatch):
 
 def test_the_per_step_factors_equal_the_scalar_ones(p):
     """stretch._for_dt_array is the elementwise twin of battery._Fast.for_dt: the same numbers."""
-    from raccoonsim.stretch import _for_dt_array
+    from raccoonsim.hardware.stretch import _for_dt_array
 
     dts = np.array([1e-4, 0.3, 7.0, 60.0, 3600.0])
     pairs, b_sum, sd, eta_dt = _for_dt_array(p._fast, dts)
@@ -413,7 +413,7 @@ def test_the_kernels_ocv_helpers_are_the_scalar_ones(p):
     """stretch._ocv_mean_seg and _ocv_at are the kernels' twins of battery._Fast.ocv_mean and
     ocv_int (numba cannot call the closures): the same numbers on steps inside a segment,
     across knots, at and beyond the table's ends."""
-    from raccoonsim.stretch import _ocv_at, _ocv_mean_seg, _table
+    from raccoonsim.hardware.stretch import _ocv_at, _ocv_mean_seg, _table
 
     t = _table(p)
     sk = t.sk
@@ -430,9 +430,9 @@ def test_the_kernels_ocv_helpers_are_the_scalar_ones(p):
 _KERNEL_CASES = r'''
 import json
 import numpy as np
-from raccoonsim import battery as bat
-from raccoonsim.scenario import Scenario
-from raccoonsim.stretch import run_stretch
+from raccoonsim.hardware import battery as bat
+from raccoonsim.schema.scenario import Scenario
+from raccoonsim.hardware.stretch import run_stretch
 import dataclasses
 
 def cases():
@@ -470,7 +470,7 @@ def test_the_jitted_kernels_equal_the_same_code_interpreted():
 
     import numba
 
-    from raccoonsim import stretch
+    from raccoonsim.hardware import stretch
 
     for f in (stretch._iterate, stretch._paths, stretch._violations, stretch._newton, stretch._check):
         assert isinstance(f, numba.core.registry.CPUDispatcher), f

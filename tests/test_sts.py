@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from raccoonsim import sts
-from raccoonsim.scenario import Policy
+from raccoonsim.control import protocol, registry, stationary, sts
+from raccoonsim.schema.scenario import Policy
 
 L = 30.0  # wire length [m]
 
@@ -32,11 +32,11 @@ class FakeRobot:
         for _ in range(max_commands):
             cmd = self.gen.send(self.reply)
             self.log.append(cmd)
-            if isinstance(cmd, sts.Measure):
+            if isinstance(cmd, protocol.Measure):
                 self.reply = float(self.profile(self.x, self.t))
-            elif isinstance(cmd, sts.Move):
+            elif isinstance(cmd, protocol.Move):
                 self.x = self.reply = cmd.target_m
-            elif isinstance(cmd, sts.Wait):
+            elif isinstance(cmd, protocol.Wait):
                 self.t += cmd.duration_s
                 self.reply = None
                 if cmd.duration_s == self.policy.p.check_period_s:
@@ -47,7 +47,7 @@ class FakeRobot:
 
 
 def moves(cmds) -> list[float]:
-    return [c.target_m for c in cmds if isinstance(c, sts.Move)]
+    return [c.target_m for c in cmds if isinstance(c, protocol.Move)]
 
 
 def gaussian(peak=17.3, sigma=5.0):
@@ -57,7 +57,7 @@ def gaussian(peak=17.3, sigma=5.0):
 
 
 def sts_policy(start=2.0, **kw):
-    pol = sts.make_policy(Policy(**kw), L, start)
+    pol = registry.make_policy(Policy(**kw), L, start)
     assert isinstance(pol, sts.PaperSTS)
     return pol
 
@@ -79,7 +79,7 @@ def test_finds_global_maximum_of_unimodal_profile():
     np.testing.assert_allclose(moves(cmds), want, atol=1e-9)
     assert abs(bot.x - 17.3) <= pol.p.min_step_m
     assert pol.x_best_m == bot.x == pol.position_m
-    assert pol.state == sts.State.HOLD
+    assert pol.state == protocol.State.HOLD
     assert pol.g_best_w == pytest.approx(gaussian()(17.1125, 0.0), rel=1e-12)
     decisions = [e.decision for e in pol.events]
     assert decisions[0] == "search_start"
@@ -101,10 +101,10 @@ def test_waits_for_the_mppt_after_each_search_move():
     pol = sts_policy(2.0)
     bot = FakeRobot(pol, gaussian())
     cmds = bot.cycles(1)
-    idx = [i for i, c in enumerate(cmds) if isinstance(c, sts.Move)]
+    idx = [i for i, c in enumerate(cmds) if isinstance(c, protocol.Move)]
     for i in idx[:-1]:  # every search move (the last one is the return)
-        assert cmds[i + 1] == sts.Wait(pol.p.wait_s)
-        assert isinstance(cmds[i + 2], sts.Measure)
+        assert cmds[i + 1] == protocol.Wait(pol.p.wait_s)
+        assert isinstance(cmds[i + 2], protocol.Measure)
 
 
 def test_sleeps_below_threshold():
@@ -112,7 +112,7 @@ def test_sleeps_below_threshold():
     bot = FakeRobot(pol, lambda x, t: 0.03)
     cmds = bot.cycles(5)
     assert moves(cmds) == []
-    assert pol.state == sts.State.SLEEP
+    assert pol.state == protocol.State.SLEEP
     assert len(pol.events) == 5
     assert all(e.decision == "sleep" and e.state == "sleep" for e in pol.events)
     assert all(e.measured_w == 0.03 for e in pol.events)
@@ -125,7 +125,7 @@ def test_threshold_is_inclusive():
     pol = sts_policy(4.0)
     bot = FakeRobot(pol, lambda x, t: 0.05)
     assert moves(bot.cycles(2)) == []
-    assert pol.state == sts.State.SLEEP
+    assert pol.state == protocol.State.SLEEP
 
 
 @pytest.mark.parametrize("inertia", [1.0, 1.5])
@@ -264,8 +264,8 @@ def test_damping_on_reversal():
 
 
 def test_stationary_never_moves():
-    pol = sts.make_policy(Policy(kind="stationary"), L, 4.0)
-    assert isinstance(pol, sts.Stationary)
+    pol = registry.make_policy(Policy(kind="stationary"), L, 4.0)
+    assert isinstance(pol, stationary.Stationary)
     g = gaussian()
 
     def profile(x, t):  # bright, dark, bright with the peak elsewhere: nothing tempts it
@@ -274,7 +274,7 @@ def test_stationary_never_moves():
 
     bot = FakeRobot(pol, profile)
     cmds = bot.cycles(12)
-    assert not any(isinstance(c, sts.Move) for c in cmds)
+    assert not any(isinstance(c, protocol.Move) for c in cmds)
     assert bot.x == 4.0 and pol.position_m == 4.0
     assert len(pol.events) == 12
     assert all(e.decision == "hold" for e in pol.events)
@@ -292,7 +292,7 @@ def test_search_terminates_on_noisy_profile(seed):
         # at most max_iterations search moves plus the return to x_best
         assert len(moves(cmds)) <= pol.p.max_iterations + 1
         assert all(0.0 <= x <= L for x in moves(cmds))
-        assert pol.state in (sts.State.HOLD, sts.State.SLEEP)
+        assert pol.state in (protocol.State.HOLD, protocol.State.SLEEP)
     assert pol.searches >= 1
 
 

@@ -21,8 +21,8 @@ import pytest
 
 import raccoonsim
 from raccoonsim.cli import main
-from raccoonsim.sizing import bisect_parallel
-from raccoonsim.sweepfile import plan_sweep
+from raccoonsim.batch.sizing import bisect_parallel
+from raccoonsim.config.sweepfile import plan_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
@@ -31,7 +31,7 @@ CLI = [sys.executable, "-c", "from raccoonsim.cli import entry; entry()"]
 
 @pytest.fixture(scope="module")
 def client():
-    from raccoonsim.cluster import dask_client
+    from raccoonsim.batch.cluster import dask_client
 
     with dask_client(workers=2) as c:
         yield c

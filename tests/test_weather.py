@@ -19,10 +19,10 @@ import pandas as pd
 import pvlib
 import pytest
 
-from raccoonsim import weather
+from raccoonsim.environment import weather
 from raccoonsim.cli import main
-from raccoonsim.field import PowerField
-from raccoonsim.scenario import Clouds, Scenario
+from raccoonsim.environment.field import PowerField
+from raccoonsim.schema.scenario import Clouds, Scenario
 
 TMY3 = os.path.join(os.path.dirname(pvlib.__file__), "data", "723170TYA.CSV")
 TZ = "Etc/GMT+5"

@@ -1,0 +1,100 @@
+"""Several policies on the same scenario: ``raccoonsim compare``.
+
+Each policy runs on the scenario as loaded (same seed, so the same stand, sky and sensor
+noise), with only ``policy.kind`` changed. Per policy (columns of ``comparison.parquet``):
+
+    harvested_wh     tracked panel power integrated over the run (the ledger's harvest;
+                     curtailment by a full pack already taken off)
+    motor_wh         energy delivered to the motor at its rail
+    net_wh           harvested_wh + curtailed_wh - motor_wh - logic_wh: what the panel offered
+                     where the policy put it (whether or not a full pack took it) minus what
+                     the loads used at their rails. Curtailment is added back because it is the
+                     pack's doing, not the policy's: with it taken off, every policy that fills
+                     the pack nets the same and the oracle bounds nothing. Converter, charger,
+                     sensor and battery losses are not subtracted (nearly the same for every
+                     policy). This is what the oracle maximises (docs/policies.md).
+    oracle_fraction  net_wh / the oracle's net_wh (NaN if the oracle was not run)
+    distance_m       distance travelled
+    min_soc          lowest state of charge
+    energy_positive  no brownout, no motor stop, SOC and voltage above the floor throughout
+    curtailed_wh     harvest refused by a full pack (part of net_wh; see above)
+    tasks_due, tasks_done, task_completion, max_gap_s
+                     the mission's record (docs/mission.md; 0, 0, 1.0, 0 without a mission)
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from ..schema.scenario import Scenario
+
+COLUMNS = ["policy", "harvested_wh", "motor_wh", "net_wh", "oracle_fraction", "distance_m", "min_soc",
+           "energy_positive", "curtailed_wh", "tasks_due", "tasks_done", "task_completion", "max_gap_s"]
+
+
+def net_wh(summary: dict) -> float:
+    """What the policy's positions offered (curtailment added back) less the loads at their rails."""
+    return float(summary["harvested_wh"] + summary["curtailed_wh"] - summary["motor_wh"] - summary["logic_wh"])
+
+
+def compare(sc: Scenario, policies: list[str], source: str | None = None,
+            on_done: Callable[[str, dict], None] | None = None) -> pd.DataFrame:
+    """Run ``sc`` once per policy kind; one row per policy, in the order given."""
+    from ..sim.run import run
+    from ..config.loading import scenario_from_dict
+
+    rows = []
+    for kind in policies:
+        data = sc.to_dict()
+        data["policy"]["kind"] = kind
+        s = run(scenario_from_dict(data, source=source), source=source).summary
+        rows.append({"policy": kind, "harvested_wh": s["harvested_wh"], "motor_wh": s["motor_wh"],
+                     "net_wh": net_wh(s), "oracle_fraction": np.nan, "distance_m": s["distance_m"],
+                     "min_soc": s["min_soc"], "energy_positive": bool(s["energy_positive"]),
+                     "curtailed_wh": s["curtailed_wh"],
+                     # the mission's record (raccoonsim.mission): 0 due, 1.0 complete without one
+                     "tasks_due": s["tasks_due"], "tasks_done": s["tasks_done"],
+                     "task_completion": s["task_completion"], "max_gap_s": s["max_gap_s"]})
+        if on_done is not None:
+            on_done(kind, s)
+    df = pd.DataFrame(rows, columns=COLUMNS)
+    if "oracle" in policies:
+        df["oracle_fraction"] = df["net_wh"] / float(df.loc[df.policy == "oracle", "net_wh"].iloc[0])
+    return df
+
+
+def write_parquet(df: pd.DataFrame, path: Path, meta: dict) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    md = dict(table.schema.metadata or {})
+    md[b"raccoonsim"] = json.dumps(meta).encode()
+    pq.write_table(table.replace_schema_metadata(md), path)
+
+
+def comparison_png(df: pd.DataFrame, path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+    x = np.arange(len(df))
+    w = 0.28
+    ax.bar(x - w, df.harvested_wh, w, label="harvested")
+    ax.bar(x, df.motor_wh, w, label="motor")
+    ax.bar(x + w, df.net_wh, w, label="net (harvested + curtailed - motor - logic)")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xticks(x, df.policy)
+    ax.set_ylabel("energy [Wh]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

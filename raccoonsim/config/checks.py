@@ -1,0 +1,163 @@
+"""The scenario's cross-section checks, those that need the physics (the schema imports none).
+
+Each check names the key it blames; :func:`cross_checks` returns every problem found, as
+(dotted key, message) pairs, and :func:`raccoonsim.config.loading.scenario_from_dict` raises
+them as one :class:`raccoonsim.errors.ScenarioError`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..hardware import motor
+from ..hardware.mppt import SETTLE_BAND, MpptParams, iv_curve
+from ..hardware.wire import WireGeometry
+from ..hardware.wire import check as wire_check
+from ..schema.scenario import Robot, Scenario
+
+
+def _speed_problem(sc: "Scenario") -> str | None:
+    """The cruise speed must be reachable with the H-bridge fully on, up the wire's steepest climb."""
+    try:
+        geom = WireGeometry.from_wire(sc.wire)
+    except ValueError:
+        return None  # the wire's own check reports it
+    s = np.linspace(0.0, geom.length_m, 61)
+    steepest = float(np.max(np.abs(geom.slope_at(s))))
+    p = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
+    vmax = float(motor.max_speed_m_s(steepest, 1, p))
+    if not np.isfinite(vmax) or vmax <= sc.robot.speed_m_s:
+        return (f"{sc.robot.speed_m_s * 60:.3g} m/min is beyond the motor's maximum of {max(vmax, 0) * 60:.3g} m/min "
+                f"at the wire's steepest slope ({np.degrees(steepest):.1f} deg) on a "
+                f"{sc.converters.boost_output_v:g} V rail")
+    return None
+
+
+
+#: The robot keys that shape the speed loop's response.
+LOOP_KEYS = ("pid_kp", "pid_ki", "pid_kd", "pid_period_s", "motor_inertia_kg_m2")
+
+
+class _ConstantSlope:
+    """A wire of one slope everywhere (what :func:`raccoonsim.motor.move_profile` reads of a wire)."""
+
+    def __init__(self, slope_rad: float):
+        self.slope_rad = slope_rad
+
+    def slope_at(self, s: Any) -> Any:
+        return self.slope_rad if np.ndim(s) == 0 else np.full(np.shape(s), self.slope_rad)
+
+
+def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
+    """The speed PID must start the robot from rest and settle at the cruise speed.
+
+    The run simulates each start-up (:func:`raccoonsim.motor.move_profile`) when the robot
+    first moves from a slope; here the same start-ups, on the level and on the wire's steepest
+    climb and descent, both ways, so that gains that cannot do it fail before the run.
+    """
+    try:
+        geom = WireGeometry.from_wire(sc.wire)
+    except ValueError:
+        return None  # the wire's own check reports it
+    slopes = geom.slope_at(np.linspace(0.0, geom.length_m, 61))
+    lo, hi = float(np.min(slopes)), float(np.max(slopes))
+    candidates = {lo, hi} | ({0.0} if lo <= 0.0 <= hi else set())
+    p = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
+    for theta in sorted(candidates):
+        for d in (1.0, -1.0):
+            try:
+                motor.move_profile(1.0, 1.0 + 0.01 * d, _ConstantSlope(theta), p)
+            except ValueError as exc:
+                if "did not finish" in str(exc) or "stall" in str(exc) or "cannot move" in str(exc):
+                    key = "speed_m_s"
+                elif sc.robot.pid_ki == 0:
+                    key = "pid_ki"
+                else:  # the defaults settle: blame the first of the loop's keys moved away from its default
+                    moved = [k for k in LOOP_KEYS if getattr(sc.robot, k) != Robot.model_fields[k].default]
+                    key = (moved or ["pid_kp"])[0]
+                return f"robot.{key}", (f"{exc} (the loop is set by robot.{', '.join(LOOP_KEYS)})")
+    return None
+
+
+#: The P&O simulation climbs the panel's whole I-V curve in steps of ``mppt.po_step_v``.
+MAX_PO_STEPS = 2000
+
+
+def _po_step_problem(sc: Scenario, simulate: bool = True) -> str | None:
+    """A P&O step the simulation can take: not too fine for the curve, not so coarse it never settles."""
+    if sc.mppt.model != "perturb_observe":
+        return None
+    voc = iv_curve(sc.panel.cec_module, 1000.0, 25.0, sc.panel.peak_power_w).v_oc_v
+    if voc / sc.mppt.po_step_v > MAX_PO_STEPS:
+        return (f"{sc.mppt.po_step_v:g} V is finer than 1/{MAX_PO_STEPS} of the panel's open-circuit voltage "
+                f"({voc:.3g} V, panel.cec_module): give at least {voc / MAX_PO_STEPS:.3g} V")
+    # the run's own P&O simulation (cached on disk, so the run that follows does not repeat it)
+    if simulate and not np.isfinite(MpptParams.from_scenario(sc.mppt, sc.panel).settling_s):
+        return (f"with steps of {sc.mppt.po_step_v:g} V the P&O tracker never settles within "
+                f"{SETTLE_BAND:.0%} of the panel's MPP power (it oscillates wider): give a smaller step")
+    return None
+
+
+def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
+    bad: list[tuple[str, str]] = []
+    if sc.simulation.duration_days * 86400.0 < sc.simulation.step_s:
+        bad.append(("simulation.duration_days", f"shorter than one grid step (simulation.step_s = "
+                                                f"{sc.simulation.step_s:g} s)"))
+    wire_dh = abs(sc.wire.height_b_m - sc.wire.height_a_m)
+    if wire_dh >= sc.wire.length_m:
+        bad.append(("wire.height_b_m", "the anchors' height difference must be less than wire.length_m"))
+    if sc.robot.start_m > sc.wire.length_m:
+        bad.append(("robot.start_m", f"must lie on the wire (0 to wire.length_m = {sc.wire.length_m:g})"))
+    if sc.battery.v_min >= sc.battery.v_max:
+        bad.append(("battery.v_min", "must be below battery.v_max"))
+    if sc.converters.boost_output_v <= sc.battery.v_max:
+        bad.append(("converters.boost_output_v",
+                    f"a boost's output must be above its input: above battery.v_max = {sc.battery.v_max:g} V"))
+    if sc.converters.buck_boost_min_input_v >= sc.battery.v_max:
+        bad.append(("converters.buck_boost_min_input_v",
+                    f"must be below battery.v_max = {sc.battery.v_max:g} V, or the logic could never be powered"))
+    if sc.canopy.tree_height_min_m > sc.canopy.tree_height_max_m:
+        bad.append(("canopy.tree_height_min_m", "must not exceed canopy.tree_height_max_m"))
+    if sc.canopy.crown_radius_min_m > sc.canopy.crown_radius_max_m:
+        bad.append(("canopy.crown_radius_min_m", "must not exceed canopy.crown_radius_max_m"))
+    wire_problem = wire_check(sc.wire)
+    if wire_problem:
+        bad.append(("wire.sag_m" if sc.wire.sag_m > 0 else "wire.length_m", wire_problem))
+    speed_problem = _speed_problem(sc)
+    if speed_problem:
+        bad.append(("robot.speed_m_s", speed_problem))
+    elif not bad:  # a start-up simulation, worth it only for an otherwise sound scenario
+        loop_problem = _speed_loop_problem(sc)
+        if loop_problem:
+            bad.append(loop_problem)
+    po_problem = _po_step_problem(sc, simulate=not bad)  # the simulation only for an otherwise sound scenario
+    if po_problem:
+        bad.append(("mppt.po_step_v", po_problem))
+    if sc.weather.model == "file" and not sc.weather.path:
+        bad.append(("weather.path", "weather.model is file: give the weather file's path"))
+    if sc.canopy.source == "file":
+        if not sc.canopy.path:
+            bad.append(("canopy.path", "canopy.source is file: give the canopy height model's path"))
+        if sc.wire.anchor_a_xy_m is None:
+            bad.append(("wire.anchor_a_xy_m", "canopy.source is file: place the wire on the raster with "
+                                              "wire.anchor_a_xy_m and wire.anchor_b_xy_m"))
+    if {"leaf_area_index", "leaf_area_density_m2_m3"} <= sc.canopy.model_fields_set \
+            and sc.canopy.leaf_area_index is not None:
+        bad.append(("canopy.leaf_area_index", "give canopy.leaf_area_index or canopy.leaf_area_density_m2_m3, "
+                                              "not both"))
+    if sc.simulation.position_step_m > sc.wire.length_m:
+        bad.append(("simulation.position_step_m", "must not exceed wire.length_m"))
+    if sc.policy.reinit_step_m > sc.wire.length_m or sc.policy.initial_step_m > sc.wire.length_m:
+        key = "policy.initial_step_m" if sc.policy.initial_step_m > sc.wire.length_m else "policy.reinit_step_m"
+        bad.append((key, "a search step longer than the wire cannot be taken"))
+    for i, st in enumerate(sc.mission.stations):
+        if st.position_m > sc.wire.length_m:
+            bad.append((f"mission.stations.{i}.position_m", f"must lie on the wire (0 to wire.length_m = "
+                                                            f"{sc.wire.length_m:g})"))
+    for i, f in enumerate(sc.faults):
+        if f.kind == "battery_fade" and sc.battery.fade_per_full_cycle > 0:
+            bad.append((f"faults.{i}.kind", "a battery_fade fault cannot be combined with "
+                                            "battery.fade_per_full_cycle > 0 (choose one fade model)"))
+    return bad

@@ -1,0 +1,285 @@
+"""Loading a scenario: YAML, ``--set dotted.key=value`` overrides, validation, errors.
+
+:func:`load_scenario` reads YAML, applies overrides (values parsed as YAML, paths checked
+against the schema) and validates; every failure is a :class:`ScenarioError` naming the
+file (or the command-line flag) and the dotted key path, on one line.
+"""
+
+from __future__ import annotations
+
+import copy
+import reprlib
+from pathlib import Path
+from typing import Any, get_origin
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from ..errors import ScenarioError
+from ..schema.scenario import Scenario, field_model
+from .checks import cross_checks
+
+#: Deeper nesting than this is an error (no scenario key is nested more than four deep); it keeps
+#: PyYAML's recursive composer, and everything after it, far from Python's recursion limit.
+MAX_YAML_DEPTH = 32
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing duplicate keys and nesting deeper than :data:`MAX_YAML_DEPTH`."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        if self._depth >= MAX_YAML_DEPTH:
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_YAML_DEPTH} levels", mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                except TypeError:  # an unhashable key: the base class reports it
+                    break
+                if duplicate:
+                    raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}",
+                                                            key_node.start_mark)
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
+    """``at line L, column C: what`` for any PyYAML error (syntax, bad character, nesting)."""
+    mark = getattr(exc, "problem_mark", None)
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+        return f"{where}: {getattr(exc, 'problem', None) or 'syntax error'}"
+    if isinstance(exc, yaml.reader.ReaderError):  # a character YAML does not allow, found by position
+        before = text[:exc.position]
+        line, column = before.count("\n") + 1, len(before) - (before.rfind("\n") + 1) + 1
+        char = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
+        return f" at line {line}, column {column}: character {char}: {exc.reason}"
+    return f": {exc}"
+
+
+def safe_yaml(text: str) -> Any:
+    """Parse YAML text like ``yaml.safe_load``, with :class:`_ScenarioLoader`'s checks."""
+    loader = _ScenarioLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 2, 60, 60
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = 6
+SHORT_REPR_CHARS = 80
+
+
+def short_repr(value: Any) -> str:
+    """``repr`` cut to a few dozen characters: an error line quotes the input, never all of it."""
+    text = _REPR.repr(value)  # bounded in depth and width, so never slow on a huge input
+    return text if len(text) <= SHORT_REPR_CHARS else text[:SHORT_REPR_CHARS - 3] + "..."
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"battery.capacity_ah=4"`` -> ``("battery.capacity_ah", 4)``; value parsed as YAML."""
+    if "=" not in text:
+        raise ScenarioError("--set", text, "expected dotted.key=value")
+    key, _, raw = text.partition("=")
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ScenarioError("--set", text, "expected dotted.key=value")
+    try:
+        value = safe_yaml(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ScenarioError("--set", key, f"value is not valid YAML{_yaml_problem(exc, raw)}") from None
+    return key, value
+
+
+def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"``, refusing paths the schema lacks.
+
+    An entry of a list is named by its index: ``faults.0.duration_h`` (the entry must exist;
+    its keys are those of its ``kind``)."""
+    model: type[BaseModel] | None = Scenario
+    node: Any = data
+    parts = key.split(".")
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[:depth + 1])
+        if isinstance(node, list):  # an entry of a list section, by index
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError("--set", key, f"{'.'.join(parts[:depth])} has no entry {part!r} "
+                                                  f"(entries 0 to {len(node) - 1})" if node else
+                                    f"{'.'.join(parts[:depth])} is empty")
+            if last:
+                node[int(part)] = value
+                return
+            child = node[int(part)]
+            if not isinstance(child, dict):
+                raise ScenarioError("--set", key, f"{where} is not a section")
+            model = _list_item_model(parts[depth - 1], child)
+            node = child
+            continue
+        if model is None or part not in model.model_fields:
+            raise ScenarioError("--set", key, "unknown key")
+        if last:
+            node[part] = value
+            return
+        child = node.get(part)
+        if isinstance(child, list) and get_origin(model.model_fields[part].annotation) is list:
+            node, model = child, None
+            continue
+        model = field_model(model, part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ScenarioError("--set", key, f"{where} is not a section")
+        node = child
+
+
+def _list_item_model(name: str, item: dict[str, Any]) -> type[BaseModel] | None:
+    """The schema of an entry of the list section ``name`` (the faults: by the entry's kind)."""
+    from ..schema.scenario import FAULT_KINDS
+
+    if name == "faults":
+        return FAULT_KINDS.get(item.get("kind"))
+    if name == "stations":
+        from ..schema.scenario import Station
+
+        return Station
+    return None
+
+
+def validation_error(source: str, exc: ValidationError) -> ScenarioError:
+    err = exc.errors(include_url=False)[0]
+    key = ".".join(str(p) for p in err["loc"]) or None
+    msg = err["msg"]
+    if err["type"] == "value_error":  # a validator's own sentence, without pydantic's prefix
+        msg = msg.removeprefix("Value error, ")
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "literal_error":
+        msg = f"{msg} (got {short_repr(err.get('input'))})"
+    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
+        msg = f"{msg} (got {short_repr(err['input'])})"
+    return ScenarioError(source, key, msg)
+
+
+def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(source, None, "a scenario must be a YAML mapping of sections")
+    try:
+        sc = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise validation_error(source, exc) from None
+    bad = cross_checks(sc)
+    if bad:
+        raise ScenarioError(source, bad[0][0], bad[0][1])
+    return sc
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(str(path), None, "no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(str(path), None, "is a directory, not a scenario file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
+    try:
+        data = safe_yaml(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(str(path), None, f"invalid YAML{_yaml_problem(exc, text)}") from None
+    if data is None:
+        raise ScenarioError(str(path), None, "the file is empty")
+    if not isinstance(data, dict):
+        raise ScenarioError(str(path), None, "a scenario must be a YAML mapping of sections")
+    return data
+
+
+#: Scenario keys that hold file paths: relative paths resolve against the scenario file's
+#: folder (from the file) or the working directory (from ``--set``).
+PATH_KEYS = ("weather.path", "canopy.path")
+#: ``weather.path: "pvlib:723170TYA.CSV"`` names a file in pvlib's data folder (its sample TMYs).
+PVLIB_DATA_PREFIX = "pvlib:"
+
+
+def resolve_path(data: dict[str, Any], key: str, base: Path) -> None:
+    section, _, name = key.partition(".")
+    node = data.get(section)
+    if isinstance(node, dict) and isinstance(node.get(name), str) and node[name].strip():
+        text = node[name].strip()
+        if text.startswith(PVLIB_DATA_PREFIX):  # a file from pvlib's own data folder
+            import pvlib
+
+            node[name] = str(Path(pvlib.__file__).parent / "data" / text[len(PVLIB_DATA_PREFIX):])
+            return
+        p = Path(text).expanduser()
+        node[name] = str(p if p.is_absolute() else (base / p).resolve())
+
+
+def check_input_files(sc: Scenario, source: str) -> None:
+    """Open the files a scenario names and check them against it (one-line errors, before any run).
+
+    An error blames the scenario ``source`` and the key, and names the input file in its message
+    (``s.yaml: wire.anchor_b_xy_m: (...) lies outside the raster's extent ... (chm.tif)``): with
+    several scenarios on one command line, the line says which one is wrong.
+    """
+    try:
+        if sc.weather.model == "file":
+            from ..environment.weather import check_coverage, load_records
+
+            check_coverage(sc, load_records(sc))
+        if sc.canopy.source == "file":
+            from ..environment.canopy import check_wire_on_raster, load_height_model
+
+            check_wire_on_raster(load_height_model(sc.canopy.path), sc.wire, str(sc.canopy.path))
+    except ScenarioError as exc:
+        if exc.source == source:
+            raise
+        raise ScenarioError(source, exc.key, f"{exc.message} ({exc.source})") from None
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
+                  days: float | None = None) -> Scenario:
+    """Read, override, validate. ``days`` is the CLI's ``--days`` shortcut."""
+    data = copy.deepcopy(read_yaml(path))
+    for key in PATH_KEYS:
+        resolve_path(data, key, Path(path).resolve().parent)
+    set_keys: list[tuple[str, str]] = []
+    for text in overrides:
+        key, value = parse_override(text)
+        apply_override(data, key, value)
+        if key in PATH_KEYS:
+            resolve_path(data, key, Path.cwd())
+        set_keys.append((key, "--set"))
+    if days is not None:
+        apply_override(data, "simulation.duration_days", days)
+        set_keys.append(("simulation.duration_days", "--days"))
+    try:
+        sc = scenario_from_dict(data, source=str(path))
+        check_input_files(sc, str(path))
+        return sc
+    except ScenarioError as exc:
+        # blame the command line when the bad value came from it
+        for k, flag in reversed(set_keys):  # the last override of a key is the one in force
+            # the key itself, a key inside it, or the section whose own check failed (wire: the anchors ...)
+            if exc.key and (exc.key == k or exc.key.startswith(k + ".") or k.startswith(exc.key + ".")):
+                raise ScenarioError(f"{path} (from {flag})", exc.key, exc.message) from None
+        raise

@@ -1,0 +1,1 @@
+"""Policies: generators of Move / Wait / Measure that never touch SimPy (:mod:`.protocol`)."""

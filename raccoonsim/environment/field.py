@@ -1,0 +1,202 @@
+"""The power field: available panel MPP power on a time x wire-position grid, a day at a time.
+
+    E_poa(t, s) = E_beam(t) T(sun(t), s)^f + E_iso(t) SVF_f(s) + E_circ(t) T(sun(t), s)^f
+                  + E_hor(t) H_f(s) + E_ground(t, canopy)
+    T_cell(t, s) = Faiman(E_poa, T_air(t), wind(t))
+    pv_mpp_w(t, s) = PVWatts(E_poa, T_cell, P_stc, gamma)   or the CEC single-diode model
+
+The sky (clear, clouds, file) comes from :mod:`raccoonsim.weather`, the open-sky plane of
+array from :mod:`raccoonsim.solar`, the canopy factors from :mod:`raccoonsim.canopy`: T the
+leaf-on beam transmittance, SVF the sky view, H the horizon view, and f the day's leaf
+factor (deciduous seasons; 1 for evergreens, taken at the day's middle). Perez's
+circumsolar diffuse comes from around the sun and is shaded like the beam; the isotropic
+model has none. Ground-reflected light is ``albedo (1 - cos tilt) / 2`` times the light
+reaching the ground, approximated by the wire's mean beam transmittance and sky view (it is
+zero on a horizontal panel). Values on the grid are evaluated at interval centres, so
+``pv_mpp_w[k]`` stands for the mean over ``[t_k, t_k + step)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from . import canopy as canopy_mod
+from ..hardware import panel as panel_mod
+from . import solar
+from . import weather as weather_mod
+from ..schema.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class DayField:
+    """One day of the power field. ``t0_s`` is the day's start in seconds since the run's start."""
+
+    day: int
+    t0_s: float
+    step_s: float
+    times: pd.DatetimeIndex  # interval starts, tz-aware
+    positions_m: np.ndarray  # (n_x,)
+    pv_mpp_w: np.ndarray  # (n_t, n_x)
+    sun_elevation_deg: np.ndarray  # (n_t,)
+
+    @property
+    def n_steps(self) -> int:
+        return self.pv_mpp_w.shape[0]
+
+
+def wire_positions_m(length_m: float, spacing_m: float) -> np.ndarray:
+    """Positions from 0 to ``length_m`` inclusive, at most ``spacing_m`` apart, evenly spaced."""
+    n = int(np.ceil(length_m / spacing_m - 1e-9)) + 1
+    return np.linspace(0.0, length_m, n)
+
+
+def _rows(obj, sl: slice):
+    """A dataclass of per-step arrays (``SunSky``, ``PlaneOfArray``) cut to the steps ``sl``."""
+    return dataclasses.replace(obj, **{f.name: getattr(obj, f.name)[sl] for f in dataclasses.fields(obj)
+                                       if getattr(obj, f.name) is not None})
+
+
+class PowerField:
+    """Builds the canopy once, then yields the field one day at a time.
+
+    The sky and the open-sky plane of array are computed for several days at once (up to
+    ``CHUNK_ROWS`` steps: pvlib's calls cost ~5 ms each whatever their length, a third of a
+    day's field at one-minute steps), the canopy and the panel a day at a time.
+    """
+
+    CHUNK_ROWS = 16384
+
+    def __init__(self, sc: Scenario, canopy_rng: np.random.Generator,
+                 weather_seed: np.random.SeedSequence | None = None):
+        self.sc = sc
+        self.start = sc.start_timestamp()
+        self.step_s = sc.simulation.step_s
+        self.steps_per_day = int(round(86400.0 / self.step_s))
+        self.positions_m = wire_positions_m(sc.wire.length_m, sc.simulation.position_step_m)
+        self.points_xyz = canopy_mod.wire_points_xyz(sc.wire, self.positions_m)
+        self.raster = canopy_mod.canopy_for_scenario(sc.canopy, sc.wire, canopy_rng)
+        self.views = canopy_mod.sky_view_cached(self.raster, self.points_xyz)
+        self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
+        self.sky = weather_mod.Sky(sc, weather_seed)
+        self._chunk: dict[int, tuple] = {}  # day -> (sun, poa, starts, centres) of the chunk being handed out
+
+    def close(self) -> None:
+        """Save newly computed shading bins to the cache."""
+        self.shading.save()
+
+    @property
+    def total_steps(self) -> int:
+        """Grid steps in the run: the duration rounded down to whole steps."""
+        return int(np.floor(self.sc.simulation.duration_days * 86400.0 / self.step_s + 1e-9))
+
+    @property
+    def end_s(self) -> float:
+        return self.total_steps * self.step_s
+
+    def n_days(self) -> int:
+        return -(-self.total_steps // self.steps_per_day)
+
+    def _day_steps(self, day: int) -> tuple[int, int]:
+        k0 = day * self.steps_per_day
+        return k0, min(self.steps_per_day, self.total_steps - k0)
+
+    def day(self, day: int) -> DayField:
+        """The field for simulated day ``day`` (0-based), truncated at the run's end."""
+        k0, n = self._day_steps(day)
+        if day not in self._chunk:
+            self._sky_chunk(day)
+        sun, poa, starts, centres = self._chunk.pop(day)
+        return self._field(sun, poa, centres, day, float(k0 * self.step_s), starts)
+
+    def _sky_chunk(self, day: int) -> None:
+        """Sky and open-sky plane of array for the days from ``day`` on, a chunk at a time."""
+        n_days = max(1, self.CHUNK_ROWS // self.steps_per_day)
+        days = range(day, min(day + n_days, self.n_days()))
+        k0, _ = self._day_steps(day)
+        k_end = sum(self._day_steps(d)[1] for d in days) + k0
+        centres = pd.DatetimeIndex(self.start + pd.to_timedelta((np.arange(k0, k_end) + 0.5) * self.step_s, unit="s"))
+        splits = [self._day_steps(d)[0] - k0 for d in days]
+        sun = self.sky.day(centres, self.step_s, splits)
+        poa = self._poa(sun)
+        # the days' interval starts and centres as index slices of the chunk's (the same
+        # values as built per day; pandas costs ~0.4 ms a call whatever the length)
+        starts = pd.DatetimeIndex(self.start + pd.to_timedelta(np.arange(k0, k_end) * self.step_s, unit="s"))
+        mids = pd.DatetimeIndex(starts + pd.Timedelta(seconds=self.step_s / 2.0))
+        self._chunk = {}
+        for d, a in zip(days, splits):
+            sl = slice(a, a + self._day_steps(d)[1])
+            self._chunk[d] = (_rows(sun, sl), _rows(poa, sl), starts[sl], mids[sl])
+
+    def _poa(self, sun: solar.SunSky) -> solar.PlaneOfArray:
+        sc = self.sc
+        return solar.plane_of_array(sun, sc.panel.tilt_deg, sc.panel.azimuth_deg, sc.weather.albedo,
+                                    model=sc.weather.transposition)
+
+    def leaf_factor(self, times: pd.DatetimeIndex) -> float:
+        """The canopy's leaf factor at the middle of ``times`` (local day of year)."""
+        mid = times[len(times) // 2]
+        return canopy_mod.leaf_factor(mid.tz_convert(self.sc.site.timezone).dayofyear, self.sc.canopy)
+
+    def field_at(self, centres: pd.DatetimeIndex, day: int = 0, t0_s: float = 0.0,
+                 starts: pd.DatetimeIndex | None = None) -> DayField:
+        """The field at any step centres (one day's worth: one leaf factor)."""
+        sun = self.sky.day(centres, self.step_s)
+        return self._field(sun, self._poa(sun), centres, day, t0_s, starts)
+
+    #: rows of the canopy and panel models evaluated together (bounds the temporaries: at
+    #: one-second steps a day is 86,400 rows x the wire's positions)
+    BLOCK_ROWS = 8192
+
+    def _field(self, sun: solar.SunSky, poa: solar.PlaneOfArray, centres: pd.DatetimeIndex, day: int,
+               t0_s: float, starts: pd.DatetimeIndex | None) -> DayField:
+        sc = self.sc
+        f = self.leaf_factor(centres)
+        svf = self.views.fraction(f)
+        hor = self.views.horizon(f)
+        ground = sc.panel.tilt_deg > 0 and sc.weather.albedo > 0
+        n_t, n_x = len(centres), self.positions_m.size
+        # rows with no light at all (night): the panel model at zero irradiance, computed once
+        lit_w = poa.beam_w_m2 + poa.circumsolar_w_m2 + poa.isotropic_w_m2 + poa.horizon_w_m2
+        if ground:
+            lit_w = lit_w + poa.ground_diffuse_w_m2
+        lit = np.flatnonzero(lit_w > 0)
+        pv = np.empty((n_t, n_x))
+        dark = np.flatnonzero(~(lit_w > 0))
+        if dark.size:  # the same for every position: computed on one column, then spread
+            zero = np.zeros((dark.size, 1))
+            pv[dark] = panel_mod.pv_power_w(sc.panel, zero, panel_mod.cell_temperature_c(
+                zero, sun.air_temperature_c[dark, None], sun.wind_speed_m_s[dark, None]))
+        pvwatts = sc.panel.model != "cec"
+        for b in range(0, lit.size, self.BLOCK_ROWS):
+            rows = lit[b:b + self.BLOCK_ROWS]
+            t_beam = self.shading.lookup(sun.azimuth_deg[rows], sun.elevation_deg[rows], f)  # (rows, n_x)
+            # (beam + circ) T + iso SVF + hor H, summed in that order; in place (the block's
+            # temporaries are large: fresh ones cost more in page faults than in arithmetic)
+            e_poa = np.multiply((poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows])[:, None], t_beam)
+            tmp = np.multiply(poa.isotropic_w_m2[rows, None], svf[None, :])
+            e_poa += tmp
+            e_poa += np.multiply(poa.horizon_w_m2[rows, None], hor[None, :], out=tmp)
+            if ground:
+                # ground-reflected: the open-sky value scaled by the light that reaches the ground
+                beam_h = sun.dni_w_m2[rows] * np.maximum(np.cos(np.radians(sun.zenith_deg[rows])), 0.0)
+                ground_light = beam_h * t_beam.mean(axis=1) + sun.dhi_w_m2[rows] * svf.mean()
+                ghi = sun.ghi_w_m2[rows]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    scale = np.where(ghi > 0, ground_light / ghi, 0.0)
+                e_poa += (poa.ground_diffuse_w_m2[rows] * scale)[:, None]
+            np.maximum(e_poa, 0.0, out=e_poa)
+            if pvwatts:  # panel_mod.cell_temperature_c and solar.pv_dc_power_w in place, the same operations
+                t_cell = panel_mod.faiman_c(e_poa, sun.air_temperature_c[rows, None], sun.wind_speed_m_s[rows, None],
+                                        out=tmp)
+                pv[rows] = panel_mod.pvwatts_w(e_poa, t_cell, sc.panel.peak_power_w, sc.panel.gamma_per_c, out=e_poa)
+            else:
+                t_cell = panel_mod.cell_temperature_c(e_poa, sun.air_temperature_c[rows, None],
+                                                  sun.wind_speed_m_s[rows, None])
+                pv[rows] = panel_mod.pv_power_w(sc.panel, e_poa, t_cell)
+        return DayField(day=day, t0_s=t0_s, step_s=self.step_s,
+                        times=starts if starts is not None else centres,
+                        positions_m=self.positions_m, pv_mpp_w=pv, sun_elevation_deg=sun.elevation_deg)

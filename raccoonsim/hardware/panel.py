@@ -1,0 +1,91 @@
+"""The solar panel: cell temperature and DC (MPP) power, from pvlib.
+
+Sources
+-------
+- Cell temperature: Faiman (2008), doi:10.1002/pip.813, via ``pvlib.temperature.faiman``.
+- DC power: PVWatts (Dobos 2014, NREL/TP-6A20-62641) via ``pvlib.pvsystem.pvwatts_dc``, or
+  the CEC single-diode model (De Soto et al. 2006, Solar Energy 80(1),
+  doi:10.1016/j.solener.2005.06.010) via ``pvlib.pvsystem.calcparams_cec`` and
+  ``pvlib.pvsystem.max_power_point``, scaled so that the STC power is the panel's.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pvlib
+
+from ..schema.catalogs import cec_database
+from ..schema.scenario import Panel
+
+
+def cell_temperature_c(poa_global_w_m2: np.ndarray, air_temperature_c, wind_speed_m_s) -> np.ndarray:
+    """Faiman cell temperature: T_cell = T_air + E / (u0 + u1 * wind), u0 = 25, u1 = 6.84."""
+    return np.asarray(pvlib.temperature.faiman(poa_global_w_m2, air_temperature_c, wind_speed_m_s), dtype=float)
+
+
+FAIMAN_U0, FAIMAN_U1 = 25.0, 6.84  # pvlib.temperature.faiman's defaults [W/m2/K], [W s/m3/K]
+
+
+def faiman_c(poa_global_w_m2: np.ndarray, air_temperature_c, wind_speed_m_s, out: np.ndarray) -> np.ndarray:
+    """:func:`cell_temperature_c` written into ``out`` (the shape of ``poa_global_w_m2``): pvlib's
+    expression, T_air + E / (u0 + u1 wind), operation for operation (the same numbers)."""
+    loss = np.asanyarray(FAIMAN_U0) + np.asanyarray(FAIMAN_U1) * wind_speed_m_s
+    np.divide(poa_global_w_m2, loss, out=out)
+    return np.add(air_temperature_c, out, out=out)
+
+
+def pvwatts_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
+              gamma_per_c: float, out: np.ndarray) -> np.ndarray:
+    """:func:`pv_dc_power_w` written into ``out``, overwriting ``cell_temperature_c``: pvlib's
+    ``pvwatts_dc`` expression, E 0.001 P_stc (1 + gamma (T_cell - 25)), in its order, never negative."""
+    f = np.subtract(cell_temperature_c, 25.0, out=cell_temperature_c)
+    np.multiply(gamma_per_c, f, out=f)
+    np.add(1, f, out=f)
+    np.multiply(poa_irradiance_w_m2, 0.001, out=out)
+    np.multiply(out, peak_power_w, out=out)
+    np.multiply(out, f, out=out)
+    return np.maximum(out, 0.0, out=out)
+
+
+def pv_dc_power_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
+                  gamma_per_c: float) -> np.ndarray:
+    """PVWatts MPP power: P = P_stc * E / 1000 * (1 + gamma * (T_cell - 25)), never negative."""
+    p = pvlib.pvsystem.pvwatts_dc(poa_irradiance_w_m2, cell_temperature_c, peak_power_w, gamma_per_c)
+    return np.maximum(np.asarray(p, dtype=float), 0.0)
+
+
+@functools.lru_cache(maxsize=16)
+def cec_params(name: str) -> tuple[dict[str, float], float]:
+    m = cec_database()[name]
+    params = {k: float(m[k]) for k in ("alpha_sc", "a_ref", "I_L_ref", "I_o_ref", "R_sh_ref", "R_s", "Adjust")}
+    stc = cec_mpp_w(np.array([1000.0]), np.array([25.0]), params)[0]
+    return params, float(stc)
+
+
+def cec_mpp_w(e: np.ndarray, t: np.ndarray, params: dict[str, float]) -> np.ndarray:
+    e = np.asarray(e, dtype=float)
+    lit = e > 0.5  # the single-diode equations are singular in the dark
+    out = np.zeros(np.broadcast(e, t).shape)
+    if not lit.any():
+        return out
+    tt = np.broadcast_to(np.asarray(t, dtype=float), out.shape)[lit]
+    il, io, rs, rsh, nvth = pvlib.pvsystem.calcparams_cec(e[lit], tt, **params)
+    mpp = pvlib.pvsystem.max_power_point(il, io, rs, rsh, nvth, method="newton")
+    out[lit] = np.maximum(np.asarray(mpp["p_mp"], dtype=float), 0.0)
+    return out
+
+
+def pv_cec_power_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
+                   module: str) -> np.ndarray:
+    """Single-diode MPP power of CEC module ``module``, scaled so that P(1000 W/m2, 25 degC) = ``peak_power_w``."""
+    params, stc = cec_params(module)
+    return cec_mpp_w(poa_irradiance_w_m2, cell_temperature_c, params) * (peak_power_w / stc)
+
+
+def pv_power_w(p: Panel, poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray) -> np.ndarray:
+    """The PV model the panel section names (``panel.model``)."""
+    if p.model == "cec":
+        return pv_cec_power_w(poa_irradiance_w_m2, cell_temperature_c, p.peak_power_w, p.cec_module)
+    return pv_dc_power_w(poa_irradiance_w_m2, cell_temperature_c, p.peak_power_w, p.gamma_per_c)

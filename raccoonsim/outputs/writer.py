@@ -1,0 +1,283 @@
+"""Run outputs: ``timeseries.parquet``, ``events.parquet`` and ``summary.json``.
+
+Parquet files are written with pyarrow as the run goes, one row group per simulated day
+(events too), so memory does not grow with the run's length and an interrupted run keeps
+every day already simulated: on any exit the writers are closed, which writes the footers.
+Every file carries its provenance (resolved scenario, package version, git revision, seed)
+in the Parquet schema metadata under the key ``raccoonsim`` and in ``summary.json``.
+
+Numeric guard: no NaN or infinity is ever written. A time-series float column, an event's
+``t_s`` or ``position_m``, or a number of a completed run's summary that is not finite raises
+:class:`OutputError` (a bug in the simulation, not bad input) before anything of it is
+written. The event columns of :data:`EVENT_OPTIONAL` may have no value (a bus event has no
+reading and no search state): NaN there is written as Parquet null, infinity is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .._version import __version__
+from ..power.columns import EVENT_COLUMNS, EVENT_OPTIONAL, TIMESERIES_COLUMNS
+
+
+
+class OutputError(RuntimeError):
+    """A value the writer refuses to write (NaN or infinity): a bug in the simulation, not bad input."""
+
+
+def _first_bad(values: Any) -> int | None:
+    bad = ~np.isfinite(np.asarray(values, dtype=float))
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+def check_timeseries(columns: dict[str, Any]) -> None:
+    """Every float column of a day's time series is finite, or :class:`OutputError`."""
+    t = np.asarray(columns["t_s"], dtype=float)
+    for name, typ in TIMESERIES_COLUMNS:
+        if not pa.types.is_floating(typ):
+            continue
+        i = _first_bad(columns[name])
+        if i is not None:
+            when = f"t_s = {t[i]:.6g}" if np.isfinite(t[i]) else f"row {i}"
+            raise OutputError(f"timeseries column {name} is {float(np.asarray(columns[name])[i])} "
+                              f"at {when}; a run never writes NaN or infinity")
+
+
+def events_table(events: list[dict[str, Any]], schema: pa.Schema, start: Any = None) -> pa.Table:
+    """The day's event rows as a table of ``schema``: "no value" (NaN) as null in the optional
+    columns, any other non-finite number :class:`OutputError` (checked by column). ``time`` is computed from ``t_s`` and ``start`` (a tz-aware Timestamp) where the
+    rows have none."""
+    cols: dict[str, Any] = {}
+    for name, typ in EVENT_COLUMNS:
+        vals = [row.get(name) for row in events]
+        if pa.types.is_floating(typ):
+            a = np.array([math.nan if v is None else float(v) for v in vals], dtype=float)
+            bad = ~np.isfinite(a)
+            if name in EVENT_OPTIONAL:
+                bad &= ~np.isnan(a)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise OutputError(f"events column {name} is {a[i]} in the {events[i].get('decision')!r} "
+                                  f"row at t_s = {events[i].get('t_s')}; a run never writes NaN or infinity")
+            cols[name] = pa.array(a, type=typ, mask=np.isnan(a) if name in EVENT_OPTIONAL else None)
+        else:
+            cols[name] = pa.array(vals, type=typ)
+    ttype = schema.field("time").type
+    if start is not None and all("time" not in row for row in events):
+        t_ns = pd.Timestamp(start).value + np.round(cols["t_s"].to_numpy(zero_copy_only=False) * 1e9).astype(np.int64)
+        cols["time"] = pa.array(t_ns, type=pa.timestamp("ns")).cast(ttype)
+    else:
+        cols["time"] = pa.array([row.get("time") for row in events], type=ttype)
+    return pa.Table.from_pydict({f.name: cols[f.name] for f in schema}, schema=schema)
+
+
+def check_summary(summary: dict[str, Any]) -> None:
+    """Every number of a completed run's summary is finite, or :class:`OutputError`."""
+    for key, v in summary.items():
+        if key == "provenance" or isinstance(v, (bool, np.bool_, str)) or v is None:
+            continue
+        if isinstance(v, (int, float, np.integer, np.floating)) and not np.isfinite(float(v)):
+            raise OutputError(f"summary {key} is {float(v)}; a run never writes NaN or infinity")
+
+
+def _nulls_for_non_finite(summary: dict[str, Any]) -> dict[str, Any]:
+    """An interrupted run's summary: a quantity that could not be computed yet is null, not NaN."""
+    return {k: (None if isinstance(v, (float, np.floating)) and not np.isfinite(v) else v)
+            for k, v in summary.items()}
+
+
+def git_revision() -> str | None:
+    """The source tree's git revision, if the package runs from a checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    rev = out.stdout.strip()
+    return rev if out.returncode == 0 and rev else None
+
+
+def input_files(scenario: dict[str, Any]) -> dict[str, dict[str, str]]:
+    """The input files a scenario reads (weather, canopy), each with its SHA-256."""
+    import hashlib
+
+    out = {}
+    for section, key, used in (("weather", "path", scenario.get("weather", {}).get("model") == "file"),
+                               ("canopy", "path", scenario.get("canopy", {}).get("source") == "file")):
+        path = scenario.get(section, {}).get(key)
+        if not used or not path:
+            continue
+        try:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            digest = "unreadable"
+        out[f"{section}.{key}"] = {"path": str(path), "sha256": digest}
+    return out
+
+
+def provenance(scenario: dict[str, Any], source: str | None) -> dict[str, Any]:
+    return {"raccoonsim_version": __version__, "git_revision": git_revision(), "seed": scenario.get("seed"),
+            "scenario_file": source, "input_files": input_files(scenario), "scenario": scenario}
+
+
+def _schema(columns: list[tuple[str, pa.DataType]], tz: str, meta: dict[str, Any]) -> pa.Schema:
+    fields = [pa.field("time", pa.timestamp("ns", tz=tz))] + [pa.field(n, t) for n, t in columns]
+    return pa.schema(fields, metadata={"raccoonsim": json.dumps(meta)})
+
+
+class RunWriter:
+    """Writes a run's rows to Parquet, crash-safe: each simulated day goes to its own part files
+    (``parts/day-NNNNN.ts.parquet`` and ``.ev.parquet``, each written to a temporary name and
+    renamed, so a killed process leaves only whole days), then ``checkpoint.json`` names the
+    last day whose parts are complete. :meth:`close` joins the parts into
+    ``timeseries.parquet`` and ``events.parquet`` (a row group per day); a finished run then
+    drops the parts and the checkpoint, an interrupted one keeps them for ``--resume``.
+    ``resume_day``: continue a run whose days up to and including it are already written.
+    """
+
+    PARTS = "parts"
+    CHECKPOINT = "checkpoint.json"
+
+    def __init__(self, out_dir: Path, tz: str, meta: dict[str, Any], resume_day: int | None = None,
+                 start: Any = None):
+        self.start = start  # the run's start (events' times from their t_s)
+        self.out_dir = Path(out_dir)
+        self.parts = self.out_dir / self.PARTS
+        self.parts.mkdir(parents=True, exist_ok=True)
+        self.meta = meta
+        self.ts_schema = _schema(TIMESERIES_COLUMNS, tz, meta)
+        self.ev_schema = _schema(EVENT_COLUMNS, tz, meta)
+        self.rows_written = 0
+        self.events_written = 0
+        # a fresh run also streams the two files as it goes (no join at the end); a resumed one
+        # joins its parts, old and new
+        self._stream = None
+        for stale in (".timeseries.parquet.tmp", ".events.parquet.tmp"):  # a killed run's half files
+            (self.out_dir / stale).unlink(missing_ok=True)
+        if resume_day is None:
+            self._stream = (pq.ParquetWriter(self.out_dir / ".timeseries.parquet.tmp", self.ts_schema),
+                            pq.ParquetWriter(self.out_dir / ".events.parquet.tmp", self.ev_schema))
+        for f in sorted(self.parts.iterdir()):  # a resumed run keeps the days it had finished
+            day = _part_day(f.name)
+            if resume_day is None or day is None or day > resume_day:
+                f.unlink()
+            elif f.name.endswith(".ts.parquet"):
+                self.rows_written += pq.ParquetFile(f).metadata.num_rows
+            elif f.name.endswith(".ev.parquet"):
+                self.events_written += pq.ParquetFile(f).metadata.num_rows
+
+    def _write_part(self, table: pa.Table, name: str) -> None:
+        # a journal, read once by _join: no provenance in its footer, no compression
+        tmp = self.parts / f".{name}.tmp"
+        pq.write_table(table.replace_schema_metadata(None), tmp, compression="none", use_dictionary=False,
+                       write_statistics=False)
+        os.replace(tmp, self.parts / name)
+
+    def write_day(self, columns: dict[str, np.ndarray], events: list[dict[str, Any]], day: int = 0) -> None:
+        """Write one day; a NaN or infinity anywhere it must not be raises :class:`OutputError` first."""
+        check_timeseries(columns)
+        ev = events_table(events, self.ev_schema, self.start) if events else None
+        data = {f.name: columns[f.name] for f in self.ts_schema}
+        data["time"] = pa.array(columns["time"], type=self.ts_schema.field("time").type)
+        table = pa.Table.from_pydict(data, schema=self.ts_schema)
+        if ev is not None:
+            self._write_part(ev, f"day-{day:05d}.ev.parquet")
+            if self._stream is not None:
+                self._stream[1].write_table(ev)
+            self.events_written += ev.num_rows
+        if self._stream is not None:
+            self._stream[0].write_table(table)
+        self._write_part(table, f"day-{day:05d}.ts.parquet")  # last: a day is done when its rows are
+        self.rows_written += table.num_rows
+
+    def checkpoint(self, day: int, state: dict[str, Any]) -> None:
+        """Record that the days up to ``day`` are written, with the state at that day's end."""
+        write_json_atomic(self.out_dir / self.CHECKPOINT, {"day": day, **state})
+
+    def write_events(self, events: list[dict[str, Any]]) -> None:
+        """Events after the last day's rows (e.g. a fault applied at the run's end)."""
+        if events:
+            ev = events_table(events, self.ev_schema, self.start)
+            self._write_part(ev, "day-99999.ev.parquet")
+            if self._stream is not None:
+                self._stream[1].write_table(ev)
+            self.events_written += ev.num_rows
+
+    def _join(self, suffix: str, schema: pa.Schema, name: str) -> None:
+        files = sorted(f for f in self.parts.iterdir() if f.name.endswith(suffix) and not f.name.startswith("."))
+        tmp = self.out_dir / f".{name}.tmp"
+        with pq.ParquetWriter(tmp, schema) as w:
+            for f in files:
+                w.write_table(pq.read_table(f).replace_schema_metadata(schema.metadata).cast(schema))
+        os.replace(tmp, self.out_dir / name)
+
+    def close(self, summary: dict[str, Any] | None) -> None:
+        """Join the parts into the two Parquet files and write ``summary.json`` (a completed
+        run's must be all finite; it also drops the parts and the checkpoint)."""
+        if self._stream is not None:
+            for w, name in zip(self._stream, ("timeseries.parquet", "events.parquet")):
+                w.close()
+                os.replace(self.out_dir / f".{name}.tmp", self.out_dir / name)
+        else:
+            self._join(".ts.parquet", self.ts_schema, "timeseries.parquet")
+            self._join(".ev.parquet", self.ev_schema, "events.parquet")
+        complete = summary is not None and summary.get("complete", True)
+        if summary is not None:
+            if complete:
+                check_summary(summary)
+            else:
+                summary = _nulls_for_non_finite(summary)
+            write_json_atomic(self.out_dir / "summary.json", {**summary, "provenance": self.meta})
+        if complete:
+            shutil.rmtree(self.parts, ignore_errors=True)
+            (self.out_dir / self.CHECKPOINT).unlink(missing_ok=True)
+
+
+def read_checkpoint(out_dir: Path) -> dict[str, Any] | None:
+    """The checkpoint of an interrupted run in ``out_dir`` (None if there is none)."""
+    path = Path(out_dir) / RunWriter.CHECKPOINT
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _part_day(name: str) -> int | None:
+    try:
+        return int(name.split("-")[1].split(".")[0]) if name.startswith("day-") else None
+    except (IndexError, ValueError):
+        return None
+
+
+def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    text = json.dumps(data, indent=2, sort_keys=False, default=json_default, allow_nan=False)  # strict JSON
+    tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The provenance stored in a raccoonsim Parquet file."""
+    md = pq.read_schema(path).metadata or {}
+    return json.loads(md[b"raccoonsim"])

@@ -1,0 +1,146 @@
+"""Persistent monitoring under an energy budget: sampling stations, payload and radio, and the
+energy-aware arbitration (scenario section ``mission``).
+
+The robot runs its solar policy and its mission together. A station is due ``interval_s``
+after it was last sampled (the deployment counts as a sample); an uplink every
+``uplink_interval_s``. A due task is taken at the policy's next wait (a search is never cut).
+
+Arbitration (``mission.arbitration``):
+
+- ``always``: every task when due (the naive baseline).
+- ``energy_aware``: a discrete-time energy barrier, after the SlothBot's persistification
+  (Notomista & Egerstedt, control barrier functions on stored energy). Before a task, with E
+  the energy stored now, the task's predicted energy E_task (the travel there and back at the
+  motor's battery-side power, the payload or radio through the 5 V converter) and the logic's
+  need E_need until the next expected sun (the next time the computed sun rises above
+  ``sun_elevation_deg``; canopy and clouds ignored), the task starts only if
+
+      E - E_task - E_need >= E(reserve_soc)
+
+  and is otherwise deferred, with the margin in the event row, and looked at again after
+  ``retry_s``. Harvest during the task is not counted (conservative).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..schema.scenario import Mission
+
+
+def task_energy_j(kind: str, station_m: float | None, x0_m: float, m: Mission,
+                  move_cost: Callable[[float, float], tuple[float, float]],
+                  payload_draw_w: Callable[[float], float]) -> tuple[float, float]:
+    """(E_task [J], duration [s]) of a task from the robot's position ``x0_m``.
+
+    A sample: the move there and back (``move_cost(a, b)`` gives its duration and battery-side
+    energy), plus the payload's extra battery-side draw ``payload_draw_w(sample_power_w)`` over
+    ``sample_duration_s``. An uplink: the radio's extra draw over radio_energy_j / radio_power_w.
+    """
+    if kind == "uplink":
+        dur = m.radio_energy_j / m.radio_power_w
+        return payload_draw_w(m.radio_power_w) * dur, dur
+    e, dur = payload_draw_w(m.sample_power_w) * m.sample_duration_s, m.sample_duration_s
+    for a, b in ((x0_m, station_m), (station_m, x0_m)):
+        if abs(b - a) > 1e-9:
+            d, ej = move_cost(a, b)
+            e += ej
+            dur += d
+    return e, dur
+
+
+def need_until_sun_j(logic_draw_w: float, after_s: float, sun_s: float, horizon_s: float = 3 * 86400.0) -> float:
+    """The logic's battery-side energy from ``after_s`` until the next expected sun ``sun_s``
+    (none if the sun is up; at most ``horizon_s`` of it: no sun in sight is not an infinite need)."""
+    return logic_draw_w * min(max(sun_s - after_s, 0.0), horizon_s)
+
+
+def should_start(stored_j: float, task_j: float, need_j: float, reserve_j: float) -> bool:
+    """The energy barrier: keep ``reserve_j`` after the task and the need until the next sun."""
+    return stored_j - task_j - need_j >= reserve_j
+
+
+@dataclass
+class Task:
+    kind: str  # "sample" or "uplink"
+    station: int | None
+    due_s: float
+    retry_s: float = -math.inf  # a deferred task is looked at again from here on
+    announced: bool = False  # its task_due row written
+
+
+@dataclass
+class MissionState:
+    """The mission's schedule and record: what is due, what was done, when each station was sampled."""
+
+    params: Mission
+    end_s: float
+    sampled_s: list[list[float]] = field(default_factory=list)
+    due: int = 0
+    done: int = 0
+    deferred: int = 0
+    tasks: list[Task] = field(default_factory=list)
+
+    @classmethod
+    def from_scenario(cls, m: Mission, end_s: float) -> MissionState:
+        st = cls(m, end_s, [[0.0] for _ in m.stations])
+        st.tasks = [Task("sample", i, s.interval_s) for i, s in enumerate(m.stations)]
+        if m.stations:
+            st.tasks.append(Task("uplink", None, m.uplink_interval_s))
+        return st
+
+    @property
+    def active(self) -> bool:
+        return bool(self.params.stations)
+
+    def next_time(self) -> float:
+        """When the next task may be taken (its due time, or its retry time if deferred)."""
+        return min((max(t.due_s, t.retry_s) for t in self.tasks), default=math.inf)
+
+    def pop(self, now_s: float) -> Task | None:
+        """The most overdue task that may be taken now."""
+        ready = [t for t in self.tasks if max(t.due_s, t.retry_s) <= now_s + 1e-6]
+        return min(ready, key=lambda t: t.due_s) if ready else None
+
+    def announce(self, task: Task) -> bool:
+        if task.announced:
+            return False
+        task.announced = True
+        self.due += 1
+        return True
+
+    def finish(self, task: Task, now_s: float) -> None:
+        self.done += 1
+        interval = (self.params.stations[task.station].interval_s if task.kind == "sample"
+                    else self.params.uplink_interval_s)
+        if task.kind == "sample":
+            self.sampled_s[task.station].append(now_s)
+        task.due_s = now_s + interval
+        task.retry_s = -math.inf
+        task.announced = False
+
+    def defer(self, task: Task, now_s: float) -> None:
+        self.deferred += 1
+        task.retry_s = now_s + self.params.retry_s
+
+    def summary(self, end_s: float) -> dict[str, float]:
+        """``tasks_due``, ``tasks_done``, ``task_completion``, ``max_gap_s`` (the longest time any
+        station went unsampled, the run's end included), ``tasks_deferred``."""
+        gaps = [float(np.max(np.diff(np.append(s, end_s)))) for s in self.sampled_s]
+        # a task due within the run but not reached (the run ended first) still counts as due
+        due = self.due + sum(1 for t in self.tasks if not t.announced and t.due_s <= end_s)
+        return {"tasks_due": due, "tasks_done": self.done,
+                "task_completion": self.done / due if due else 1.0,
+                "tasks_deferred": self.deferred,
+                "max_gap_s": max(gaps) if gaps else 0.0}
+
+
+def next_sun_s(times_s: np.ndarray, elevation_deg: np.ndarray, now_s: float, threshold_deg: float) -> float:
+    """The first time at or after ``now_s`` the sun is above ``threshold_deg`` (inf if none)."""
+    i = int(np.searchsorted(times_s, now_s, side="left"))
+    up = np.flatnonzero(elevation_deg[i:] > threshold_deg)
+    return float(times_s[i + up[0]]) if up.size else math.inf
