@@ -9,8 +9,8 @@ A change that should not move results (a refactor, a speed change) is checked wi
 ``produce`` runs the ``raccoonsim`` importable from the current interpreter (set PYTHONPATH to a
 checkout to run another tree). ``diff`` compares, for each run, the data of
 ``timeseries.parquet`` and ``events.parquet`` (every column, every value, bit for bit; NaN equal
-to NaN) and ``summary.json`` (every key except ``wall_s`` and the provenance's
-``git_revision``).
+to NaN) and ``summary.json`` (every key except ``wall_s``, and the provenance's ``git_revision`` and
+``scenario_file``; the paths of input files inside each checkout are compared relative to it).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import pyarrow.parquet as pq
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = "crystal-cove-28d"
-IGNORED = {"wall_s", "git_revision"}
+IGNORED = {"wall_s", "git_revision", "scenario_file"}
 
 
 def runs() -> list[tuple[str, Path, list[str]]]:
@@ -36,6 +36,7 @@ def runs() -> list[tuple[str, Path, list[str]]]:
 
 def produce(dest: Path) -> int:
     dest.mkdir(parents=True, exist_ok=True)
+    (dest / "checkout.txt").write_text(str(ROOT))  # paths under it are compared as relative ones
     failed = 0
     for name, path, extra in runs():
         cmd = [sys.executable, "-c", "import sys; from raccoonsim.cli import main; sys.exit(main(sys.argv[1:]))",
@@ -48,11 +49,13 @@ def produce(dest: Path) -> int:
     return 1 if failed else 0
 
 
-def _strip(obj):
+def _strip(obj, root: str):
     if isinstance(obj, dict):
-        return {k: _strip(v) for k, v in obj.items() if k not in IGNORED}
+        return {k: _strip(v, root) for k, v in obj.items() if k not in IGNORED}
     if isinstance(obj, list):
-        return [_strip(v) for v in obj]
+        return [_strip(v, root) for v in obj]
+    if isinstance(obj, str):
+        return obj.replace(root, "<checkout>")
     return obj
 
 
@@ -78,6 +81,7 @@ def _table_diff(a: Path, b: Path) -> str | None:
 
 
 def diff(a: Path, b: Path) -> int:
+    root_a, root_b = ((d / "checkout.txt").read_text() if (d / "checkout.txt").exists() else "\0" for d in (a, b))
     bad = 0
     for name, _, _ in runs():
         problems = []
@@ -85,8 +89,8 @@ def diff(a: Path, b: Path) -> int:
             d = _table_diff(a / name / f, b / name / f)
             if d:
                 problems.append(f"{f}: {d}")
-        sa = _strip(json.loads((a / name / "summary.json").read_text()))
-        sb = _strip(json.loads((b / name / "summary.json").read_text()))
+        sa = _strip(json.loads((a / name / "summary.json").read_text()), root_a)
+        sb = _strip(json.loads((b / name / "summary.json").read_text()), root_b)
         if sa != sb:
             keys = sorted(k for k in set(sa) | set(sb) if sa.get(k) != sb.get(k))
             problems.append(f"summary.json differs at {keys}")

@@ -9,6 +9,8 @@ import pytest
 import raccoonsim
 from raccoonsim.hardware import motor
 from raccoonsim.schema.scenario import Scenario
+from raccoonsim.power.deferred import Deferred
+from raccoonsim.power.lookahead import LookAhead
 
 
 def test_energy_balance_closes_on_default_28_day_run(sts_run, stationary_run):
@@ -364,7 +366,7 @@ def test_rows_taken_ahead_of_the_clock_equal_row_by_row_stepping(overrides, monk
     monkeypatch.setattr(bus_mod.PowerBus, "deferred", False)  # the clock-driven path (deferred: below)
     fast = Engine(sc).run(tmp_path / "a")
     assert fast.bus.stretch_rows > 0.3 * 3 * 1440
-    monkeypatch.setattr(bus_mod.PowerBus, "MIN_AHEAD_ROWS", 10**9)  # never look ahead
+    monkeypatch.setattr(LookAhead, "MIN_ROWS", 10**9)  # never look ahead
     slow = Engine(sc).run(tmp_path / "b")
     assert slow.bus.stretch_rows == 0
     ta, tb = (pd.read_parquet(tmp_path / d / "timeseries.parquet") for d in "ab")
@@ -434,19 +436,18 @@ def test_the_deferred_bound_never_lets_a_load_be_refused(monkeypatch):
     """Every time the bus enters deferred integration, the worst case it allows (no sun, the
     heaviest draw) must keep the pack above the converters' floors: integrate that worst case
     with the battery model itself and check the floor is not reached."""
-    from raccoonsim.power import bus as bus_mod
     from raccoonsim.hardware.stretch import run_path
 
     seen = []
-    real = bus_mod.PowerBus._fast_enter
+    real = Deferred.set_bound
 
     def spy(self):
         ok = real(self)
         if ok:
-            seen.append((self.bstate, self._fast_p_cap, self._fast_soc_room, self._fast_q_j))
+            seen.append((self.bus.bstate, self.p_cap_w, self.soc_room, self.energy_per_soc_j))
         return ok
 
-    monkeypatch.setattr(bus_mod.PowerBus, "_fast_enter", spy)
+    monkeypatch.setattr(Deferred, "set_bound", spy)
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", [
         "simulation.duration_days=3", "battery.capacity_ah=0.15", "battery.initial_soc=0.4"])
     res = raccoonsim.run(sc)
@@ -473,7 +474,7 @@ def test_available_power_is_the_linear_interpolation_of_the_field_row():
     of the day's row, inside the wire, at its ends and at the positions themselves."""
     res = raccoonsim.run(raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", days=1))
     bus = res.bus
-    day = bus._day
+    day = bus.recorder.day
     pos = bus.field.positions_m
     rng = np.random.default_rng(0)
     xs = np.concatenate([rng.uniform(0, pos[-1], 200), pos[:5], pos[-5:], [0.0, pos[-1]]])
@@ -488,7 +489,7 @@ def test_available_power_is_the_linear_interpolation_of_the_field_row():
 def test_the_mppt_backs_off_to_what_a_full_pack_accepts():
     """A full pack (accepts 0 W) with 0.2 W of loads and a 90 % charger: the panel gives
     0.2 / 0.9 W, and a shunt that lost 11 mW at 2 W loses (0.2222 / 2)^2 of that."""
-    from raccoonsim.power.bus import _back_off
+    from raccoonsim.power.chain import back_off as _back_off
 
     panel, shunt = _back_off(0.0, 0.2, 1.8, 0.011, 5.9, 0.9)
     scale = (0.2 / 0.9) / 2.0
