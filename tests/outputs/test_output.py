@@ -95,7 +95,7 @@ def test_interrupted_run_keeps_the_days_already_simulated(tmp_path):
 def test_every_column_key_and_decision_is_documented(sts_run, stationary_run):
     from pathlib import Path
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "outputs.md").read_text()
     _, res = sts_run
     for name in ("timeseries.parquet", "events.parquet"):
         for col in pq.read_schema(res.out_dir / name).names:
@@ -114,7 +114,7 @@ def test_provenance_names_the_input_files_with_their_hashes(tmp_path):
     import raccoonsim
     from raccoonsim.outputs.writer import read_metadata
 
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "greensboro-deciduous-year.yaml"
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "greensboro-deciduous-year.yaml"
     sc = raccoonsim.load_scenario(path, ["simulation.step_s=900"], days=1)
     raccoonsim.run(sc, out_dir=tmp_path / "run", source=str(path))
     files = read_metadata(tmp_path / "run" / "timeseries.parquet")["input_files"]
@@ -246,7 +246,7 @@ def _run_cli(out, *sets, subprocess_run: bool = False):
     for s in sets:
         argv += ["--set", s]
     if subprocess_run:  # another interpreter: another hash seed, nothing shared in memory
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]),
                "PYTHONHASHSEED": "12345"}
         proc = subprocess.run([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", *argv],

@@ -24,7 +24,7 @@ from raccoonsim.cli import main
 from raccoonsim.batch.sizing import bisect_parallel
 from raccoonsim.config.sweepfile import plan_sweep
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
 CLI = [sys.executable, "-c", "from raccoonsim.cli import entry; entry()"]
 

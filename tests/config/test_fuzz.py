@@ -40,7 +40,7 @@ from hypothesis import strategies as st
 from raccoonsim.cli import main
 from raccoonsim.schema.scenario import Scenario, field_model
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
 
 # ---- the schema's key paths (for choosing what to mutate and for reading error lines) -----

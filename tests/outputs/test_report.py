@@ -22,7 +22,7 @@ import yaml
 from raccoonsim.cli import main
 from _util import one_line_error
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
 START = "2025-06-01T12:00"  # a day from noon: the run spans two local days
 SECTIONS = ("soc-voltage", "daily-energy", "position-field", "sts-convergence", "summary")

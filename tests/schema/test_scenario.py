@@ -11,7 +11,7 @@ from raccoonsim.schema.docs import scenario_docs_markdown
 from raccoonsim.config.loading import load_scenario, parse_override
 from raccoonsim.schema.scenario import Scenario, field_model
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 REQUIRED_KEYS = [
     "site.latitude_deg", "site.longitude_deg", "site.altitude_m", "site.timezone", "simulation.start",
@@ -142,7 +142,7 @@ def test_clouds_transition_matrix_is_checked():
     assert "3 x 3" in e.value.message
 
 
-# ---- found by tests/test_fuzz.py ----------------------------------------------------------------
+# ---- found by tests/config/test_fuzz.py ----------------------------------------------------------------
 GREENSBORO = ROOT / "scenarios" / "greensboro-deciduous-year.yaml"
 
 

@@ -21,7 +21,7 @@ from raccoonsim.control import protocol, registry
 from raccoonsim.control.planning import plan_day
 from raccoonsim.schema.scenario import Policy
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenarios" / "crystal-cove-28d.yaml"
 L = 30.0
 

@@ -15,7 +15,7 @@ import pytest
 import raccoonsim
 from raccoonsim.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 WEEK = str(ROOT / "scenarios" / "faults-week.yaml")
 DEFAULT = str(ROOT / "scenarios" / "crystal-cove-28d.yaml")
 DAY = 86400.0

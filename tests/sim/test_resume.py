@@ -15,7 +15,7 @@ import pytest
 
 from raccoonsim.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = str(ROOT / "scenarios" / "crystal-cove-28d.yaml")
 EXE = str(Path(sys.executable).with_name("raccoonsim"))
 DAYS = "120"

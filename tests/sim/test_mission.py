@@ -14,7 +14,7 @@ import pytest
 import raccoonsim
 from raccoonsim.sim.mission import need_until_sun_j, next_sun_s, should_start, task_energy_j
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MON = str(ROOT / "scenarios" / "crystal-cove-monitoring.yaml")
 
 
