@@ -407,8 +407,8 @@ def plot_field(
     import numpy as np
     import pandas as pd
 
-    from .sim.engine import Engine
     from .config.loading import scenario_from_dict
+    from .environment.field import field_of_day
     from .outputs.plots import field_png
 
     sc = load_scenario(scenario, set_)
@@ -435,9 +435,7 @@ def plot_field(
 
         check_input_files(sc, str(scenario))
         index = 0
-    pf = Engine(sc).field  # the engine's own field: the same stand and clouds as a run
-    fd = pf.day(index)
-    pf.close()
+    fd = field_of_day(sc, index)  # the run's own seeds: the same stand and clouds as a run
     path = out if out is not None else Path(f"field-{scenario.stem}-{date:%Y-%m-%d}.png")
     field_png(fd, path, f"{sc.name}: power field on {date:%Y-%m-%d} ({sc.weather.model} sky, "
                         f"canopy {sc.canopy.source})", start_m=sc.robot.start_m)

@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 import raccoonsim
-from raccoonsim.sim.mission import need_until_sun_j, next_sun_s, should_start, task_energy_j
+from raccoonsim.environment.solar import first_time_above
+from raccoonsim.sim.mission import need_until_sun_j, should_start, task_energy_j
 
 ROOT = Path(__file__).resolve().parents[1]
 MON = str(ROOT / "scenarios" / "crystal-cove-monitoring.yaml")
@@ -48,9 +49,9 @@ def test_next_sun_is_the_first_time_above_the_threshold():
     el = 40 * np.sin(2 * np.pi * (t / 86400 - 0.25))  # up from 06:00 to 18:00
     # the first time above 10 deg after 20:00: asin(0.25) past 06:00 the next day
     expected = 86400 + 21600 + 86400 * np.arcsin(0.25) / (2 * np.pi)
-    got = next_sun_s(t, el, 20 * 3600.0, 10.0)
+    got = first_time_above(t, el, 20 * 3600.0, 10.0)
     assert expected <= got < expected + 600
-    assert next_sun_s(t, el, 12 * 3600.0, 10.0) == 12 * 3600.0  # the sun is up now
+    assert first_time_above(t, el, 12 * 3600.0, 10.0) == 12 * 3600.0  # the sun is up now
 
 
 def _run(tmp_path, name, overrides, days=None):
@@ -136,3 +137,83 @@ def test_compare_and_size_reach_the_mission(tmp_path):
                                                        "mission.stations.1.interval_s=86400",
                                                        f"mission.stations.0.interval_s={value}"], days=2))
     assert ok.summary["energy_positive"]
+
+
+def _hand_arbitration_case(reserve_soc=0.2, sun_at_s=30000.0):
+    """An uplink at 9,980 s with 0.2 W of logic behind converters of a constant 80 %, under a
+    tabulated sun that is 20 deg up from ``sun_at_s`` on (-10 deg before)."""
+    from raccoonsim.environment.solar import SunTable
+    from raccoonsim.hardware import battery as bat
+    from raccoonsim.hardware import motor as mot
+    from raccoonsim.hardware.converters import ConverterParams
+    from raccoonsim.hardware.wire import WireGeometry
+    from raccoonsim.schema.scenario import Battery, Mission, Robot, Station, Wire
+    from raccoonsim.sim.mission import Task
+
+    t = np.arange(0.0, 2 * 86400.0, 120.0)
+    sun = SunTable(t, np.zeros_like(t), np.where(t >= sun_at_s, 20.0, -10.0), 120.0)
+    m = Mission(stations=[Station(position_m=14.0)], radio_energy_j=30, radio_power_w=1.5, sample_duration_s=100,
+                sample_power_w=0.5, reserve_soc=reserve_soc, sun_elevation_deg=5.0)
+    bp = bat.BatteryParams.from_scenario(Battery())
+    kw = dict(logic_w=0.2, buck=ConverterParams(0.8, 5.0), boost=ConverterParams(0.8, 12.0),
+              bstate=bat.BatteryState.initial(bp, 0.5), bp=bp, geometry=WireGeometry.from_wire(Wire()),
+              motor=mot.MotorParams.from_scenario(Robot()), sun=sun)
+    return m, Task("uplink", None, 0.0), Task("sample", 0, 0.0), kw
+
+
+def test_the_arbitration_by_hand():
+    from raccoonsim.hardware import battery as bat
+    from raccoonsim.hardware import motor as mot
+    from raccoonsim.sim.mission import arbitrate
+
+    m, uplink, sample, kw = _hand_arbitration_case()
+    a = arbitrate(uplink, 9980.0, 10.0, m, **kw)
+    # the radio: 30 J / 1.5 W = 20 s at (0.2 + 1.5) / 0.8 - 0.2 / 0.8 = 1.875 W extra: 37.5 J
+    assert a.task_j == 37.5
+    # from 10,000 s (after the uplink) to the sun at 30,000 s at 0.2 / 0.8 = 0.25 W: 5,000 J
+    assert a.need_j == 5000.0
+    stored = bat.stored_energy_j(kw["bstate"], kw["bp"], include_rc=False)
+    reserve = 3600.0 * bat.stored_energy_wh(0.2, kw["bp"], kw["bstate"].capacity_ah)
+    assert (a.stored_j, a.reserve_j) == (stored, reserve)
+    assert a.margin_wh == pytest.approx((stored - 5037.5 - reserve) / 3600.0)
+    assert a.start == (stored - 5037.5 >= reserve) and a.start
+    # a reserve above what is stored: deferred, with every term in the event row's detail
+    high = arbitrate(uplink, 9980.0, 10.0, _hand_arbitration_case(reserve_soc=0.49)[0], **kw)
+    assert not high.start and high.margin_wh < 0
+    assert high.deferred_detail("uplink") == (
+        f"uplink: reserve; stored {stored / 3600:.3f} Wh, task 0.010 Wh, need until sun 1.389 Wh, "
+        f"reserve {high.reserve_j / 3600:.3f} Wh, margin {high.margin_wh:.3f} Wh")
+    # the sun is looked up on every 10-minute entry at or after the task's end: with the sun
+    # always up, the logic's need is from 10,000 s to the entry at 10,200 s (50 J); a sunrise at
+    # 29,880 s is first seen at 30,000 s
+    assert arbitrate(uplink, 9980.0, 10.0, m, **{**kw, "sun": _hand_arbitration_case(sun_at_s=0.0)[3]["sun"]}) \
+        .need_j == 0.25 * 200.0
+    assert arbitrate(uplink, 10180.0, 10.0, m, **{**kw, "sun": _hand_arbitration_case(sun_at_s=0.0)[3]["sun"]}) \
+        .need_j == 0.0
+    assert arbitrate(uplink, 9980.0, 10.0, m, **{**kw, "sun": _hand_arbitration_case(sun_at_s=29880.0)[3]["sun"]}) \
+        .need_j == 0.25 * (30000.0 - 10000.0)
+    # a sample 4 m away: each way the move's rail power through the boost (1 / 0.8) for its time,
+    # plus 100 s of the payload's (0.2 + 0.5) / 0.8 - 0.25 = 0.625 W
+    s = arbitrate(sample, 9980.0, 10.0, m, **kw)
+    there, back = (mot.move_rail_power(a_, b_, kw["geometry"], kw["motor"]) for a_, b_ in ((10.0, 14.0), (14.0, 10.0)))
+    assert s.task_j == pytest.approx(62.5 + there[1] / 0.8 * there[0] + back[1] / 0.8 * back[0], rel=1e-12)
+    dur = 100.0 + there[0] + back[0]
+    assert s.need_j == pytest.approx(0.25 * (30000.0 - (9980.0 + dur)), rel=1e-12)
+
+
+def test_a_moves_battery_cost_is_its_rail_power_through_the_boost():
+    from raccoonsim.hardware import converters as conv
+    from raccoonsim.hardware import motor as mot
+    from raccoonsim.hardware.converters import ConverterParams
+    from raccoonsim.hardware.wire import WireGeometry
+    from raccoonsim.schema.scenario import Robot, Wire
+    from raccoonsim.sim.mission import move_battery_cost
+
+    geom, p = WireGeometry.from_wire(Wire()), mot.MotorParams.from_scenario(Robot())
+    boost = ConverterParams(0.8, 12.0, quiescent_w=0.004)
+    ms = mot.move_profile(3.0, 11.0, geom, p)
+    dur, e = move_battery_cost(3.0, 11.0, geom, p, boost)
+    assert dur == ms.duration_s
+    assert e == pytest.approx((ms.mean_power_w / 0.8 + 0.004) * ms.duration_s, rel=1e-12)
+    assert e == float(conv.drawn_w(ms.mean_power_w, boost)) * ms.duration_s
+    assert move_battery_cost(5.0, 5.0, geom, p, boost)[0] == 0.0

@@ -107,13 +107,13 @@ def test_resume_refuses_another_scenario_and_keeps_the_days(tmp_path, capsys):
 def test_resume_detects_a_replay_that_does_not_match(tmp_path, capsys):
     """The checkpoint's state hash is checked: a tampered state is refused, not silently joined."""
     from raccoonsim import load_scenario, run
-    from raccoonsim.sim.engine import _sha
+    from raccoonsim.sim.checkpoint import sha256_of
     from raccoonsim.outputs.writer import provenance
 
     partial = tmp_path / "o.partial"
     sc = load_scenario(DEFAULT, days=3)
     run(sc, out_dir=partial)
-    sha = _sha(provenance(sc.to_dict(), DEFAULT)["scenario"])
+    sha = sha256_of(provenance(sc.to_dict(), DEFAULT)["scenario"])
     (partial / "parts").mkdir()
     (partial / "checkpoint.json").write_text(json.dumps({"day": 1, "scenario_sha256": sha, "state_sha256": "0" * 64}))
     assert main(["run", DEFAULT, "--days", "3", "-q", "--no-plot", "--resume", "--out", str(tmp_path / "o")]) == 2

@@ -200,3 +200,73 @@ class PowerField:
         return DayField(day=day, t0_s=t0_s, step_s=self.step_s,
                         times=starts if starts is not None else centres,
                         positions_m=self.positions_m, pv_mpp_w=pv, sun_elevation_deg=sun.elevation_deg)
+
+
+#: the run's random components, in the order their seeds are spawned from the scenario's
+#: seed: a component added at the end never changes the others' draws
+COMPONENTS = ("canopy", "weather", "sensors", "policy")
+
+
+def component_seeds(seed: int) -> dict[str, np.random.SeedSequence]:
+    """One independent seed per random component of a run, spawned from the scenario's seed.
+
+    ``numpy.random.SeedSequence(seed).spawn(n)`` gives the children in :data:`COMPONENTS`'
+    order (NumPy's recommended way to seed parallel streams: the children's states are
+    statistically independent).
+
+    Parameters
+    ----------
+    seed : int
+        The scenario's ``seed``.
+
+    Returns
+    -------
+    dict
+        Component name -> its :class:`numpy.random.SeedSequence`.
+    """
+    return dict(zip(COMPONENTS, np.random.SeedSequence(seed).spawn(len(COMPONENTS))))
+
+
+def power_field(sc: Scenario, seeds: dict[str, np.random.SeedSequence] | None = None) -> PowerField:
+    """The scenario's power field, with the canopy's and the weather's seeds a run uses.
+
+    The stand is drawn with ``numpy.random.default_rng(seeds["canopy"])`` and the clouds
+    from ``seeds["weather"]``, so the field is the one the engine simulates: the same stand,
+    clouds and values, to the bit. Call :meth:`PowerField.close` when done (it saves the
+    shading bins computed).
+
+    Parameters
+    ----------
+    sc : raccoonsim.schema.scenario.Scenario
+        The validated scenario.
+    seeds : dict, optional
+        The run's :func:`component_seeds` (default: spawned from ``sc.seed``).
+
+    Returns
+    -------
+    PowerField
+    """
+    seeds = component_seeds(sc.seed) if seeds is None else seeds
+    return PowerField(sc, np.random.default_rng(seeds["canopy"]), seeds["weather"])
+
+
+def field_of_day(sc: Scenario, day: int = 0) -> DayField:
+    """One simulated day of the scenario's power field (:func:`power_field`), its shading saved.
+
+    Parameters
+    ----------
+    sc : raccoonsim.schema.scenario.Scenario
+        The validated scenario.
+    day : int
+        The simulated day, 0-based from the run's start.
+
+    Returns
+    -------
+    DayField
+        Available panel MPP power [W] on the day's time x wire-position grid.
+    """
+    pf = power_field(sc)
+    try:
+        return pf.day(day)
+    finally:
+        pf.close()

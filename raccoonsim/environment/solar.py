@@ -22,12 +22,12 @@ Sources
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 import pvlib
-
 
 
 # ---- solar position at many timestamps ---------------------------------------------------------
@@ -150,3 +150,134 @@ def plane_of_array(sun: SunSky, tilt_deg: float, surface_azimuth_deg: float, alb
                         isotropic_w_m2=sky, circumsolar_w_m2=zeros, horizon_w_m2=zeros)
 
 
+
+
+# ---- the computed sun of a run, tabulated ---------------------------------------------------
+def first_time_above(times_s: np.ndarray, elevation_deg: np.ndarray, now_s: float, threshold_deg: float) -> float:
+    """The first tabulated time at or after ``now_s`` with the sun above ``threshold_deg``.
+
+    Parameters
+    ----------
+    times_s : numpy.ndarray
+        Times of the table, ascending [s since the run's start].
+    elevation_deg : numpy.ndarray
+        The sun's elevation at ``times_s`` [deg].
+    now_s : float
+        Where the search starts [s]; the first entry at or after it is the first looked at.
+    threshold_deg : float
+        The elevation the sun must exceed (strictly) [deg].
+
+    Returns
+    -------
+    float
+        That time [s], or ``inf`` if the table has none.
+    """
+    i = int(np.searchsorted(times_s, now_s, side="left"))
+    up = np.flatnonzero(elevation_deg[i:] > threshold_deg)
+    return float(times_s[i + up[0]]) if up.size else math.inf
+
+
+@dataclass(frozen=True, eq=False)
+class SunTable:
+    """The computed sun of a run every ``step_s``: what a robot that knows its site would tabulate.
+
+    Built once for the run by :meth:`for_run` (:func:`solar_position`'s apparent elevation
+    and azimuth); read by linear interpolation (:meth:`at`: over 2 minutes the elevation's
+    curvature is under 0.01 deg), which is how shade_map's :class:`~raccoonsim.control.protocol.Clock`
+    sees the sun, and searched for the next sunrise above a threshold (:meth:`next_sun_s`),
+    which is how the mission plans the logic's need until the sun.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray
+        Times [s since the run's start], ``0, step_s, 2 step_s, ...``.
+    azimuth_rad : numpy.ndarray
+        The sun's azimuth at ``t_s``, unwrapped (no 2 pi jumps, so it interpolates) [rad].
+    elevation_deg : numpy.ndarray
+        The sun's apparent (refracted) elevation at ``t_s`` [deg].
+    step_s : float
+        The table's spacing [s].
+    """
+
+    t_s: np.ndarray
+    azimuth_rad: np.ndarray
+    elevation_deg: np.ndarray
+    step_s: float
+
+    #: [s] spacing of a run's table
+    STEP_S = 120.0
+    #: [s] the table runs this far past the run's end (a plan may look beyond it)
+    BEYOND_S = 2 * 86400.0
+
+    @classmethod
+    def for_run(cls, start: pd.Timestamp, end_s: float, latitude_deg: float, longitude_deg: float,
+                altitude_m: float, step_s: float = STEP_S) -> SunTable:
+        """The table from the run's start to ``BEYOND_S`` past its end.
+
+        Parameters
+        ----------
+        start : pandas.Timestamp
+            The run's start (tz-aware).
+        end_s : float
+            The run's length [s].
+        latitude_deg, longitude_deg : float
+            The site [deg north, deg east].
+        altitude_m : float
+            The site's altitude [m].
+        step_s : float
+            The table's spacing [s].
+
+        Returns
+        -------
+        SunTable
+        """
+        t = np.arange(0.0, end_s + cls.BEYOND_S, step_s)
+        sp = solar_position(pd.DatetimeIndex(start + pd.to_timedelta(t, unit="s")), latitude_deg, longitude_deg,
+                            altitude_m)
+        return cls(t, np.unwrap(np.radians(sp["azimuth"].to_numpy(dtype=float))),
+                   sp["apparent_elevation"].to_numpy(dtype=float), step_s)
+
+    def at(self, t_s: float) -> tuple[float, float]:
+        """The sun at ``t_s``, interpolated linearly between the table's entries.
+
+        With u = t_s / step_s clamped to [0, n - 1.000001], i = floor(u) and f = u - i,
+        x(t) = x_i + (x_(i+1) - x_i) f for the unwrapped azimuth and the elevation; the
+        azimuth is then brought back to [0, 360).
+
+        Parameters
+        ----------
+        t_s : float
+            Time [s since the run's start]; outside the table, its first or last entry.
+
+        Returns
+        -------
+        tuple of float
+            (azimuth [deg, compass: 0 north, 90 east], apparent elevation [deg]).
+        """
+        t, az, el = self.t_s, self.azimuth_rad, self.elevation_deg
+        u = min(max(float(t_s) / self.step_s, 0.0), t.size - 1.000001)
+        i = int(u)
+        f = u - i
+        a = math.degrees(az[i] + (az[i + 1] - az[i]) * f) % 360.0
+        return a, float(el[i] + (el[i + 1] - el[i]) * f)
+
+    def next_sun_s(self, t_s: float, elevation_deg: float, every_s: float = 600.0) -> float:
+        """The first time at or after ``t_s`` the sun is above ``elevation_deg``, looked up on
+        every ``every_s`` of the table (:func:`first_time_above`).
+
+        Parameters
+        ----------
+        t_s : float
+            Where the search starts [s since the run's start].
+        elevation_deg : float
+            The elevation the sun must exceed [deg].
+        every_s : float
+            The look-up's spacing [s], a multiple of ``step_s`` (the mission looks every 10 min).
+
+        Returns
+        -------
+        float
+            That time [s], or ``inf`` if the table has none.
+        """
+        k = int(round(every_s / self.step_s))
+        return first_time_above(self.t_s[::k], self.elevation_deg[::k], t_s, elevation_deg)

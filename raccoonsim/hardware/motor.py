@@ -423,3 +423,48 @@ def move_profile(x0_m: float, x1_m: float, geometry, p: MotorParams, rail_v: flo
         e = float(np.sum(power * t_cell)) + su.extra_e_j
         dt_duty = float(np.sum(duty * t_cell)) + su.extra_duty_s
     return MoveSummary(dur, e, e / dur, dt_duty / dur, dist)
+
+
+def move_rail_power(x0_m: float, x1_m: float, geometry, p: MotorParams) -> tuple[float, float]:
+    """A move's duration and mean power at the motor rail, from :func:`move_profile`.
+
+    Parameters
+    ----------
+    x0_m, x1_m : float
+        Where the move starts and ends (arc length from A) [m].
+    geometry : raccoonsim.hardware.wire.WireGeometry
+        The wire (anything with ``slope_at(s)``).
+    p : MotorParams
+        The drive.
+
+    Returns
+    -------
+    tuple of float
+        (duration [s], mean rail power P = E / T [W]); (0, 0) for no move.
+    """
+    ms = move_profile(x0_m, x1_m, geometry, p)
+    return float(ms.duration_s), float(ms.mean_power_w)
+
+
+def move_rail_cost(x0_m: float, x1_m: float, geometry, p: MotorParams) -> tuple[float, float]:
+    """A move's duration and energy at the motor rail, E = P T with P and T of :func:`move_rail_power`.
+
+    This is the motor term of ``raccoonsim compare``'s net energy, hence what the oracle and
+    shade_map plan a move with.
+
+    Parameters
+    ----------
+    x0_m, x1_m : float
+        Where the move starts and ends (arc length from A) [m].
+    geometry : raccoonsim.hardware.wire.WireGeometry
+        The wire (anything with ``slope_at(s)``).
+    p : MotorParams
+        The drive.
+
+    Returns
+    -------
+    tuple of float
+        (duration [s], rail energy [J]).
+    """
+    dur, w = move_rail_power(x0_m, x1_m, geometry, p)
+    return dur, w * dur

@@ -311,20 +311,21 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
 
 
 def recreate_first_day_field(summary: dict[str, Any]):
-    """The engine's field for the run's first day, from the scenario in the provenance; (field, note)."""
+    """The run's field on its first day, from the scenario in the provenance; (field, note).
+
+    :func:`raccoonsim.environment.field.field_of_day` with the run's own seeds: the same stand,
+    clouds and values as the run simulated. On an error (an input file gone, a scenario this
+    version does not read) the field is None and the note says why.
+    """
     try:
-        from ..sim.engine import Engine
         from ..config.loading import check_input_files, scenario_from_dict
+        from ..environment.field import field_of_day
 
         prov = summary.get("provenance") or {}
         source = str(prov.get("scenario_file") or "summary.json")
-        sc = scenario_from_dict(prov["scenario"], source=source)
-        check_input_files(sc, source)
-        pf = Engine(sc).field
-        try:
-            return pf.day(0), FieldNote(True)
-        finally:
-            pf.close()
+        scenario = scenario_from_dict(prov["scenario"], source=source)
+        check_input_files(scenario, source)
+        return field_of_day(scenario, 0), FieldNote(True)
     except (ScenarioError, OSError, KeyError, TypeError, ValueError) as exc:
         return None, FieldNote(False, " ".join(str(exc).split())[:200] or type(exc).__name__)
 

@@ -1,4 +1,4 @@
-"""The engine: the only module that knows SimPy.
+"""The engine: the only module that knows SimPy (processes, events, interrupts).
 
 Processes
     controller  drives the policy generator: Measure -> a reading, Move -> the motion,
@@ -7,38 +7,41 @@ Processes
                 starts from its initial conditions, as the firmware would.
     motion      a move at cruise speed: sets the bus's motion, waits the travel time.
     days        wakes at each day boundary so the bus closes the day (a row group).
+    faults      the fault windows' marks and the logic resets (:mod:`raccoonsim.environment.faults`).
 
 Decisions are events; the energy between them is integrated by the power bus
-(:mod:`raccoonsim.bus`) on the environment grid. The MPPT's settling (50 ms) is left out of
-the energy integral (under one part in 10^4 of a minute) but a reading taken before it has
-settled sees it.
+(:mod:`raccoonsim.power.bus`) on the environment grid. The MPPT's settling (50 ms) is left out
+of the energy integral (under one part in 10^4 of a minute) but a reading taken before it has
+settled sees it. The arithmetic lives with its subject: the moves' cost in
+:mod:`raccoonsim.hardware.motor`, the computed sun in :mod:`raccoonsim.environment.solar`, the
+mission's arbitration in :mod:`raccoonsim.sim.mission`, the summary in
+:mod:`raccoonsim.sim.summary`, the resume's digests in :mod:`raccoonsim.sim.checkpoint`.
 """
 
 from __future__ import annotations
 
-import math
-import time as _time
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import pandas as pd
 import simpy
 
-from ..hardware import battery as bat
-from ..hardware import converters as conv
-from ..hardware import motor as mot
 from ..control import registry
 from ..control.protocol import Clock, Measure, Move, Wait, World
-from ..power.bus import PowerBus, event_row
 from ..environment.faults import FaultSchedule
-from .mission import MissionState, need_until_sun_j, next_sun_s, should_start, task_energy_j
-from ..environment.field import PowerField
+from ..environment.field import component_seeds, power_field
+from ..environment.solar import SunTable
+from ..hardware import motor as mot
+from ..hardware import mppt
 from ..hardware.wire import WireGeometry
-from ..errors import ScenarioError
-from ..outputs.writer import RunWriter, provenance, read_checkpoint
+from ..outputs.writer import RunWriter, provenance
+from ..power.bus import PowerBus, event_row
 from ..schema.scenario import Scenario
+from . import checkpoint
+from .mission import MissionState, arbitrate
+from .summary import summarize
 
 
 @dataclass
@@ -51,21 +54,16 @@ class RunResult:
 class Engine:
     """Wires the scenario's components into SimPy processes and runs them."""
 
-    SUN_TABLE_S = 120.0  # spacing of the computed sun's table that shade_map's Clock reads [s]
-    MISSION_SUN_S = 600.0  # the mission's "next sun" is looked up on every 5th entry of it [s]
-
-    def __init__(self, sc: Scenario, source: str | None = None):
-        self.sc = sc
+    def __init__(self, scenario: Scenario, source: str | None = None):
+        self.scenario = scenario
         self.source = source
-        root = np.random.SeedSequence(sc.seed)
-        # one child per component, in a fixed order: adding one never changes the others
-        self.seeds = dict(zip(("canopy", "weather", "sensors", "policy"), root.spawn(4)))
-        self.field = PowerField(sc, np.random.default_rng(self.seeds["canopy"]), self.seeds["weather"])
-        self.wire = WireGeometry.from_wire(sc.wire)
-        self.motor = mot.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
-        self.faults = FaultSchedule.from_scenario(sc)
-        self.mission = MissionState.from_scenario(sc.mission, self.field.end_s)
-        self._sun_table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.seeds = component_seeds(scenario.seed)
+        self.field = power_field(scenario, self.seeds)
+        self.wire = WireGeometry.from_wire(scenario.wire)
+        self.motor = mot.MotorParams.from_scenario(scenario.robot, rail_v=scenario.converters.boost_output_v)
+        self.faults = FaultSchedule.from_scenario(scenario)
+        self.mission = MissionState.from_scenario(scenario.mission, self.field.end_s)
+        self._sun: SunTable | None = None
         self._controller_proc = None
         self._motion_proc = None
 
@@ -76,35 +74,29 @@ class Engine:
         days it finished are simulated again without writing (the run is deterministic: the
         same scenario and seed give the same rows) and the state at its last checkpoint is
         checked against the one recorded, then the run goes on writing from the next day."""
-        sc = self.sc
-        wall0 = _time.perf_counter()
-        meta = provenance(sc.to_dict(), self.source)
-        scenario_sha = _sha(meta["scenario"])
-        ck = None
-        if resume:
-            ck = read_checkpoint(out_dir) if out_dir is not None else None
-            if ck is None:
-                raise ScenarioError(str(out_dir), None, "nothing to resume: no checkpoint (run without --resume)")
-            if ck.get("scenario_sha256") != scenario_sha:
-                raise ScenarioError(str(out_dir), None, "cannot resume: it was written by another scenario "
-                                                        "(or other --set/--days); run without --resume")
-        writer = (RunWriter(out_dir, sc.site.timezone, meta, resume_day=ck["day"] if ck else None,
-                            start=self.field.start) if out_dir is not None else None)
+        scenario = self.scenario
+        wall0 = time.perf_counter()
+        meta = provenance(scenario.to_dict(), self.source)
+        scenario_sha = checkpoint.sha256_of(meta["scenario"])
+        resumed = checkpoint.resume_point(out_dir, scenario_sha) if resume else None
+        writer = (RunWriter(out_dir, scenario.site.timezone, meta,
+                            resume_day=resumed["day"] if resumed else None, start=self.field.start)
+                  if out_dir is not None else None)
         n_days = self.field.n_days()
 
         def on_day(day: int, cols: dict, events: list) -> None:
             if writer is not None:
-                state = {"scenario_sha256": scenario_sha, "state_sha256": _state_digest(bus, writer, events)}
-                if ck is not None and day <= ck["day"]:  # replaying what the interrupted run wrote
-                    if day == ck["day"] and state["state_sha256"] != ck["state_sha256"]:
-                        raise _ResumeMismatch()
+                state = {"scenario_sha256": scenario_sha, "state_sha256": checkpoint.state_digest(bus, events)}
+                if resumed is not None and day <= resumed["day"]:  # replaying what the interrupted run wrote
+                    if day == resumed["day"] and state["state_sha256"] != resumed["state_sha256"]:
+                        raise checkpoint.ResumeMismatch()
                 else:
                     writer.write_day(cols, events, day)
                     writer.checkpoint(day, state)
             if progress is not None:
                 progress(day + 1, n_days)
 
-        bus = PowerBus(sc, self.field, on_day, np.random.default_rng(self.seeds["sensors"]), self.wire,
+        bus = PowerBus(scenario, self.field, on_day, np.random.default_rng(self.seeds["sensors"]), self.wire,
                        faults=self.faults)
         env = simpy.Environment()
         self._controller_proc = env.process(self._controller(env, bus))
@@ -117,10 +109,8 @@ class Engine:
         try:
             try:
                 env.run(until=bus.end_s)
-            except _ResumeMismatch:  # (raised inside a SimPy process: a plain exception, mapped here)
-                raise ScenarioError(str(out_dir), None, "cannot resume: simulating the written days again does "
-                                                        "not reproduce the checkpoint's state (another version "
-                                                        "or other input files?)") from None
+            except checkpoint.ResumeMismatch:  # (raised inside a SimPy process: a plain exception, mapped here)
+                raise checkpoint.replay_mismatch_error(out_dir) from None
             bus.advance(bus.end_s)
             if self.faults.fades:
                 bus.fade_capacity(self.faults.capacity_factor(bus.end_s), bus.end_s)
@@ -131,10 +121,25 @@ class Engine:
         finally:
             bus.flush()
             self.field.close()  # keep the shading bins computed, even for an interrupted run
-            summary = self._summary(bus, _time.perf_counter() - wall0, complete)
+            summary = summarize(bus, name=scenario.name, policy=scenario.policy.kind,
+                                mission=self.mission.summary(bus.t_s), wall_s=time.perf_counter() - wall0,
+                                complete=complete)
             if writer is not None:
                 writer.close(summary)
         return RunResult(summary, out_dir, bus)
+
+    def sun(self) -> SunTable:
+        """The run's computed sun (built on first use, then kept): the mission's "next sun"
+        and shade_map's Clock read it."""
+        if self._sun is None:
+            site = self.scenario.site
+            self._sun = SunTable.for_run(self.field.start, self.field.end_s, site.latitude_deg, site.longitude_deg,
+                                         site.altitude_m)
+        return self._sun
+
+    def move_cost(self, x0_m: float, x1_m: float) -> tuple[float, float]:
+        """(duration [s], motor-rail energy [J]) of a move on this wire with this drive."""
+        return mot.move_rail_cost(x0_m, x1_m, self.wire, self.motor)
 
     # ---- processes ---------------------------------------------------------------------
     def _days(self, env: simpy.Environment, bus: PowerBus):
@@ -159,15 +164,15 @@ class Engine:
                     yield env.timeout(gust_end - env.now)
                     continue
                 bus.advance(env.now)  # the bus's clock to now: the move starts here
-                dur = bus.start_motion(target_m, self.motor)
-                if dur <= 0:
+                duration_s = bus.start_motion(target_m, self.motor)
+                if duration_s <= 0:
                     return bus.position_m
-                cut = min(faults.next_stall(env.now), faults.next_gust(env.now)) - env.now
-                if cut < dur:
-                    yield env.timeout(cut)
+                cut_s = min(faults.next_stall(env.now), faults.next_gust(env.now)) - env.now
+                if cut_s < duration_s:
+                    yield env.timeout(cut_s)
                     bus.stop_motion(env.now)
                     continue  # stalled: reported and ended above; a gust: paused above, then on
-                yield env.timeout(dur)
+                yield env.timeout(duration_s)
                 bus.finish_motion()
                 return bus.position_m
         except simpy.Interrupt:  # a reset of the logic rail: the motor driver stops too
@@ -190,8 +195,8 @@ class Engine:
     def _fault_marks(self, env: simpy.Environment, bus: PowerBus):
         """An event row where each windowed fault starts and ends."""
         marks = []
-        for kind, w in self.faults.windows:
-            marks += [(w.t0_s, f"{kind}_start"), (w.t1_s, f"{kind}_end")]
+        for kind, window in self.faults.windows:
+            marks += [(window.t0_s, f"{kind}_start"), (window.t1_s, f"{kind}_end")]
         for t, name in sorted(marks):
             if t >= bus.end_s:
                 break
@@ -200,11 +205,11 @@ class Engine:
             bus.events.append(event_row(env.now, name, bus))
 
     def _controller(self, env: simpy.Environment, bus: PowerBus):
-        sc = self.sc
+        spec = self.scenario.policy
         while True:
-            world = self._world(env, bus) if registry.needs_world(sc.policy.kind) else None
-            clock = self._clock(env) if registry.needs_clock(sc.policy.kind) else None
-            policy = registry.make_policy(sc.policy, sc.wire.length_m, bus.position_m, world=world, clock=clock)
+            world = self._world(env, bus) if registry.needs_world(spec.kind) else None
+            clock = self._clock(env) if registry.needs_clock(spec.kind) else None
+            policy = registry.make_policy(spec, self.scenario.wire.length_m, bus.position_m, world=world, clock=clock)
             gen = policy.run()
             boot = bus.boots
             try:
@@ -216,7 +221,6 @@ class Engine:
 
     def _drive(self, env: simpy.Environment, bus: PowerBus, policy, gen, boot: int):
         """Run the policy while the robot is alive; on a brownout wait until it restarts."""
-        sc = self.sc
         result: Any = None
         faults = bool(self.faults)
         mission = self.mission.active
@@ -240,9 +244,9 @@ class Engine:
                     self._motion_proc = env.process(self._motion(env, bus, cmd.target_m))
                     result = yield self._motion_proc
                 else:  # nothing can stop or interrupt the move: _motion without faults, inline
-                    dur = bus.start_motion(cmd.target_m, motor)  # (the bus is at now already)
-                    if dur > 0:
-                        yield env.timeout(dur)
+                    duration_s = bus.start_motion(cmd.target_m, motor)  # (the bus is at now already)
+                    if duration_s > 0:
+                        yield env.timeout(duration_s)
                         bus.finish_motion()
                     result = bus.position_m
             elif isinstance(cmd, Wait):
@@ -257,10 +261,10 @@ class Engine:
         gen.close()
         # dead: poll until the pack has recovered, then reboot with a fresh policy
         while not bus.alive:
-            yield env.timeout(sc.policy.check_period_s)
+            yield env.timeout(self.scenario.policy.check_period_s)
             bus.advance(env.now)
 
-    # ---- the mission (raccoonsim.mission) ------------------------------------------------
+    # ---- the mission (raccoonsim.sim.mission) ------------------------------------------
     def _wait_with_mission(self, env: simpy.Environment, bus: PowerBus, duration_s: float):
         """The policy's wait, with the mission's due tasks taken in it."""
         t_end = env.now + duration_s
@@ -281,66 +285,20 @@ class Engine:
             if task is not None:
                 yield from self._task(env, bus, task)
 
-    def _move_power(self, x0_m: float, x1_m: float) -> tuple[float, float]:
-        """A move's duration [s] and mean power at the motor rail [W] (motor.py's profile)."""
-        ms = mot.move_profile(x0_m, x1_m, self.wire, self.motor)
-        return float(ms.duration_s), float(ms.mean_power_w)
-
-    def _move_cost(self, bus: PowerBus, x0_m: float, x1_m: float) -> tuple[float, float]:
-        """A move's duration [s] and battery-side energy [J]: the rail's power through the boost
-        (the mission's budget)."""
-        dur, w = self._move_power(x0_m, x1_m)
-        return dur, float(conv.drawn_w(w, bus.boost)) * dur
-
-    def _move_cost_rail(self, x0_m: float, x1_m: float) -> tuple[float, float]:
-        """A move's duration [s] and energy at the motor rail [J]: the motor term of ``raccoonsim
-        compare``'s net energy, hence what the oracle and shade_map plan with."""
-        dur, w = self._move_power(x0_m, x1_m)
-        return dur, w * dur
-
-    def _sun(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The computed sun every SUN_TABLE_S over the run and two days beyond (one call, kept):
-        (t_s, unwrapped azimuth [rad], apparent elevation [deg]), for the mission's "next sun"
-        and shade_map's Clock."""
-        if self._sun_table is None:
-            from ..environment import solar
-
-            site = self.sc.site
-            t = np.arange(0.0, self.field.end_s + 2 * 86400.0, self.SUN_TABLE_S)
-            sp = solar.solar_position(pd.DatetimeIndex(self.field.start + pd.to_timedelta(t, unit="s")),
-                                      site.latitude_deg, site.longitude_deg, site.altitude_m)
-            self._sun_table = (t, np.unwrap(np.radians(sp["azimuth"].to_numpy(dtype=float))),
-                               sp["apparent_elevation"].to_numpy(dtype=float))
-        return self._sun_table
-
-    def _next_sun_s(self, t_s: float) -> float:
-        t, _, el = self._sun()
-        k = int(round(self.MISSION_SUN_S / self.SUN_TABLE_S))  # the mission looks every 10 min
-        return next_sun_s(t[::k], el[::k], t_s, self.sc.mission.sun_elevation_deg)
-
     def _task(self, env: simpy.Environment, bus: PowerBus, task):
-        m = self.sc.mission
-        name = "uplink" if task.kind == "uplink" else "sample"
-        what = "uplink" if task.kind == "uplink" else f"station {task.station}"
+        """One task: announced, arbitrated (``energy_aware``), then done or deferred."""
+        m = self.scenario.mission
+        name, what = task.event, task.label
         if self.mission.announce(task):
             bus.events.append(event_row(env.now, f"{name}_due", bus, detail=what))
         if m.arbitration == "energy_aware":
             bus.sync()  # the pack's state now, not the deferred integration's
-            lo = bus.logic_w
-            task_j, dur = task_energy_j(
-                task.kind, m.stations[task.station].position_m if task.kind == "sample" else None, bus.position_m, m,
-                lambda a, b: self._move_cost(bus, a, b),
-                lambda w: float(conv.drawn_w(lo + w, bus.buck) - conv.drawn_w(lo, bus.buck)))
-            after = env.now + dur
-            need_j = need_until_sun_j(float(conv.drawn_w(lo, bus.buck)), after, self._next_sun_s(after))
-            stored = bat.stored_energy_j(bus.bstate, bus.bp, include_rc=False)
-            reserve = 3600.0 * bat.stored_energy_wh(m.reserve_soc, bus.bp, bus.bstate.capacity_ah)
-            margin_wh = (stored - task_j - need_j - reserve) / 3600.0
-            if not should_start(stored, task_j, need_j, reserve):
+            decision = arbitrate(task, env.now, bus.position_m, m, logic_w=bus.logic_w, buck=bus.buck,
+                                 boost=bus.boost, bstate=bus.bstate, bp=bus.bp, geometry=self.wire,
+                                 motor=self.motor, sun=self.sun())
+            if not decision.start:
                 self.mission.defer(task, env.now)
-                bus.events.append(event_row(env.now, f"{name}_deferred", bus, detail=(
-                    f"{what}: reserve; stored {stored / 3600:.3f} Wh, task {task_j / 3600:.3f} Wh, need until "
-                    f"sun {need_j / 3600:.3f} Wh, reserve {reserve / 3600:.3f} Wh, margin {margin_wh:.3f} Wh")))
+                bus.events.append(event_row(env.now, f"{name}_deferred", bus, detail=decision.deferred_detail(what)))
                 return
         bus.events.append(event_row(env.now, f"{name}_started", bus, detail=what))
         if task.kind == "uplink":
@@ -366,103 +324,13 @@ class Engine:
         else:  # browned out during the task: not done, due again
             bus.events.append(event_row(env.now, f"{name}_failed", bus, detail=f"{what}: brownout"))
 
-    def _world(self, env: simpy.Environment, bus: PowerBus):
+    # ---- what a policy may read ----------------------------------------------------------
+    def _world(self, env: simpy.Environment, bus: PowerBus) -> World:
         """The oracle's read-only view: the clock, the day's true field, the harvest and the move costs."""
-        from ..hardware import mppt as mppt_mod
+        return World(lambda: float(env.now), bus.day_field_at, lambda a: mppt.tracked_power_at_w(a, bus.mp),
+                     self.move_cost)
 
-        return World(lambda: float(env.now), bus.day_field_at, lambda a: mppt_mod.tracked_power_at_w(a, bus.mp),
-                     self._move_cost_rail)
-
-    def _clock(self, env: simpy.Environment):
-        """The clock and the computed sun, as a robot that knows its site would have them."""
-        # the tabulated sun, interpolated linearly: a robot's firmware would tabulate it too;
-        # over 2 min the elevation's curvature is < 0.01 deg
-        t, az, el = self._sun()
-
-        def sun_deg(t_s: float) -> tuple[float, float]:
-            u = min(max(float(t_s) / self.SUN_TABLE_S, 0.0), t.size - 1.000001)
-            i = int(u)
-            f = u - i
-            a = math.degrees(az[i] + (az[i + 1] - az[i]) * f) % 360.0
-            return a, float(el[i] + (el[i + 1] - el[i]) * f)
-
-        return Clock(lambda: float(env.now), sun_deg, self._move_cost_rail)
-
-    # ---- summary -----------------------------------------------------------------------
-    def _summary(self, bus: PowerBus, wall_s: float, complete: bool) -> dict[str, Any]:
-        led = bus.ledger
-        wh = 1.0 / 3600.0
-        stored0 = bat.stored_energy_j(bus.bstate0, bus.bp) * wh
-        stored1 = bat.stored_energy_j(bus.bstate, bus.bp) * wh
-        harvested = led.harvested_j * wh
-        consumed = (led.logic_j + led.motor_j) * wh
-        losses = (led.sensor_loss_j + led.charger_loss_j + led.converter_loss_j + led.battery_loss_j) * wh
-        delta = stored1 - stored0
-        err = harvested - (consumed + losses + delta)
-        energy_positive = bool(bus.brownouts == 0 and bus.motor_stops == 0 and bus.min_soc > 0.0
-                               and bus.min_voltage_v > bus.bp.v_min)
-        return {
-            "name": self.sc.name,
-            "policy": self.sc.policy.kind,
-            "complete": complete,
-            "sim_days": bus.t_s / 86400.0,
-            "wall_s": wall_s,
-            "available_wh": led.available_j * wh,
-            "harvested_wh": harvested,
-            "curtailed_wh": led.curtailed_j * wh,
-            "consumed_wh": consumed,
-            "logic_wh": led.logic_j * wh,
-            "motor_wh": led.motor_j * wh,
-            "sensor_loss_wh": led.sensor_loss_j * wh,
-            "charger_loss_wh": led.charger_loss_j * wh,
-            "converter_loss_wh": led.converter_loss_j * wh,
-            "battery_loss_wh": led.battery_loss_j * wh,
-            "stored_start_wh": stored0,
-            "stored_end_wh": stored1,
-            "delta_stored_wh": delta,
-            "energy_balance_error_wh": err,
-            "energy_balance_rel": err / harvested if harvested > 0 else 0.0,
-            "initial_soc": bus.soc0,
-            "final_soc": bus.soc,
-            "min_soc": bus.min_soc,
-            "min_voltage_v": bus.min_voltage_v,
-            "brownouts": bus.brownouts,
-            "motor_undervoltage_stops": bus.motor_stops,
-            "mppt_settling_s": bus.mp.settling_s,
-            "mppt_tracking_efficiency": bus.mp.tracking_efficiency,
-            "final_capacity_ah": bus.bstate.capacity_ah,
-            "equivalent_full_cycles": bat.equivalent_full_cycles(bus.bstate, bus.bp),
-            "brownout_s": bus.brownout_s,
-            "distance_m": bus.distance_m,
-            "payload_wh": led.payload_j * wh,
-            **self.mission.summary(bus.t_s),
-            "moving_s": bus.moving_s,
-            "energy_positive": energy_positive,
-        }
-
-
-def _sha(obj: Any) -> str:
-    import hashlib
-    import json
-
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def _state_digest(bus: PowerBus, writer: RunWriter, events: list) -> str:
-    """A hash of the state at a day's end that a resumed run must reproduce: the pack, the
-    ledger, the robot, the sensor's random generator, and how many rows and events exist."""
-    st = bus.bstate
-    led = bus.ledger
-    state = {
-        "battery": [st.soc, list(st.v_rc), st.capacity_ah, st.throughput_ah, st.charging_enabled],
-        "ledger": [getattr(led, f) for f in sorted(vars(led))],
-        "robot": [bus.position_m, bus.alive, bus.boots, bus.brownouts, bus.distance_m, bus.motor_stops],
-        "rng": bus.sensor.rng.bit_generator.state,
-        "rows": bus.t_s,
-        "events": len(events),
-    }
-    return _sha(state)
-
-
-class _ResumeMismatch(Exception):
-    """A resumed run's replay did not reproduce the checkpoint's state."""
+    def _clock(self, env: simpy.Environment) -> Clock:
+        """The clock and the computed sun (:meth:`SunTable.at`), as a robot that knows its site
+        would have them, and its own motor's move costs."""
+        return Clock(lambda: float(env.now), self.sun().at, self.move_cost)

@@ -29,7 +29,38 @@ from typing import Callable
 
 import numpy as np
 
+from ..environment.solar import SunTable
+from ..hardware import battery as bat
+from ..hardware import converters as conv
+from ..hardware import motor as mot
 from ..schema.scenario import Mission
+
+
+def move_battery_cost(x0_m: float, x1_m: float, geometry, motor: mot.MotorParams,
+                      boost: conv.ConverterParams) -> tuple[float, float]:
+    """A move's duration and battery-side energy: the rail's mean power through the boost.
+
+    E = P_in(P) T, with T and the mean rail power P of :func:`raccoonsim.hardware.motor.move_rail_power`
+    and P_in the boost's input power (:func:`raccoonsim.hardware.converters.drawn_w`).
+
+    Parameters
+    ----------
+    x0_m, x1_m : float
+        Where the move starts and ends [m].
+    geometry : raccoonsim.hardware.wire.WireGeometry
+        The wire.
+    motor : raccoonsim.hardware.motor.MotorParams
+        The drive.
+    boost : raccoonsim.hardware.converters.ConverterParams
+        The motor rail's converter.
+
+    Returns
+    -------
+    tuple of float
+        (duration [s], battery-side energy [J]).
+    """
+    dur, w = mot.move_rail_power(x0_m, x1_m, geometry, motor)
+    return dur, float(conv.drawn_w(w, boost)) * dur
 
 
 def task_energy_j(kind: str, station_m: float | None, x0_m: float, m: Mission,
@@ -64,6 +95,28 @@ def should_start(stored_j: float, task_j: float, need_j: float, reserve_j: float
     return stored_j - task_j - need_j >= reserve_j
 
 
+@dataclass(frozen=True)
+class Arbitration:
+    """The energy barrier's decision on one task, with the numbers its event row prints [J]."""
+
+    start: bool
+    stored_j: float
+    task_j: float
+    need_j: float
+    reserve_j: float
+
+    @property
+    def margin_wh(self) -> float:
+        """(E - E_task - E_need - E(reserve_soc)) / 3600 [Wh]: >= 0 when the task may start."""
+        return (self.stored_j - self.task_j - self.need_j - self.reserve_j) / 3600.0
+
+    def deferred_detail(self, what: str) -> str:
+        """The ``*_deferred`` event row's detail: every term of the barrier in Wh."""
+        return (f"{what}: reserve; stored {self.stored_j / 3600:.3f} Wh, task {self.task_j / 3600:.3f} Wh, need "
+                f"until sun {self.need_j / 3600:.3f} Wh, reserve {self.reserve_j / 3600:.3f} Wh, margin "
+                f"{self.margin_wh:.3f} Wh")
+
+
 @dataclass
 class Task:
     kind: str  # "sample" or "uplink"
@@ -71,6 +124,72 @@ class Task:
     due_s: float
     retry_s: float = -math.inf  # a deferred task is looked at again from here on
     announced: bool = False  # its task_due row written
+
+    @property
+    def event(self) -> str:
+        """The stem of the task's event rows: ``uplink`` or ``sample`` (``sample_due``, ...)."""
+        return "uplink" if self.kind == "uplink" else "sample"
+
+    @property
+    def label(self) -> str:
+        """What the task's event rows name: ``uplink`` or ``station N``."""
+        return "uplink" if self.kind == "uplink" else f"station {self.station}"
+
+
+def arbitrate(task: Task, now_s: float, position_m: float, m: Mission, *, logic_w: float,
+              buck: conv.ConverterParams, boost: conv.ConverterParams, bstate: bat.BatteryState,
+              bp: bat.BatteryParams,
+              geometry, motor: mot.MotorParams, sun: SunTable) -> Arbitration:
+    """The energy-aware arbitration of ``task`` at ``now_s`` (the module's barrier).
+
+    E is the pack's stored energy without the RC capacitors' (``stored_energy_j(...,
+    include_rc=False)``); E_task from :func:`task_energy_j` with the moves at their battery-side
+    cost (:func:`move_battery_cost`) and the payload's extra draw through the buck,
+    P_in(P_logic + P) - P_in(P_logic); E_need from :func:`need_until_sun_j` at the logic's
+    battery-side draw P_in(P_logic) from the task's end until the table's next sun above
+    ``m.sun_elevation_deg`` (looked up every 10 min); the reserve E(reserve_soc) at the pack's
+    present capacity.
+
+    Parameters
+    ----------
+    task : Task
+        The task due.
+    now_s : float
+        Now [s since the run's start].
+    position_m : float
+        The robot's position [m].
+    m : raccoonsim.schema.scenario.Mission
+        The mission's parameters.
+    logic_w : float
+        The logic rail's load [W].
+    buck, boost : raccoonsim.hardware.converters.ConverterParams
+        The logic's and the motor's converters.
+    bstate : raccoonsim.hardware.battery.BatteryState
+        The pack's state now.
+    bp : raccoonsim.hardware.battery.BatteryParams
+        The pack.
+    geometry : raccoonsim.hardware.wire.WireGeometry
+        The wire.
+    motor : raccoonsim.hardware.motor.MotorParams
+        The drive.
+    sun : raccoonsim.environment.solar.SunTable
+        The run's computed sun.
+
+    Returns
+    -------
+    Arbitration
+        Whether the task starts now, and E, E_task, E_need and the reserve [J].
+    """
+    station_m = m.stations[task.station].position_m if task.kind == "sample" else None
+    task_j, dur = task_energy_j(
+        task.kind, station_m, position_m, m, lambda a, b: move_battery_cost(a, b, geometry, motor, boost),
+        lambda w: float(conv.drawn_w(logic_w + w, buck) - conv.drawn_w(logic_w, buck)))
+    after = now_s + dur
+    need_j = need_until_sun_j(float(conv.drawn_w(logic_w, buck)), after,
+                              sun.next_sun_s(after, m.sun_elevation_deg))
+    stored = bat.stored_energy_j(bstate, bp, include_rc=False)
+    reserve = 3600.0 * bat.stored_energy_wh(m.reserve_soc, bp, bstate.capacity_ah)
+    return Arbitration(should_start(stored, task_j, need_j, reserve), stored, task_j, need_j, reserve)
 
 
 @dataclass
@@ -138,9 +257,3 @@ class MissionState:
                 "tasks_deferred": self.deferred,
                 "max_gap_s": max(gaps) if gaps else 0.0}
 
-
-def next_sun_s(times_s: np.ndarray, elevation_deg: np.ndarray, now_s: float, threshold_deg: float) -> float:
-    """The first time at or after ``now_s`` the sun is above ``threshold_deg`` (inf if none)."""
-    i = int(np.searchsorted(times_s, now_s, side="left"))
-    up = np.flatnonzero(elevation_deg[i:] > threshold_deg)
-    return float(times_s[i + up[0]]) if up.size else math.inf
