@@ -214,6 +214,22 @@ def test_console_script_end_to_end(tmp_path):
     assert not (tmp_path / "b").exists()
 
 
+def test_python_dash_m_raccoonsim_is_the_command_line(tmp_path):
+    """``python -m raccoonsim``: the same commands, output and exit codes as the console script."""
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "-m", "raccoonsim"]
+    version = subprocess.run(cmd + ["--version"], capture_output=True, text=True, timeout=120, cwd=root)
+    assert version.returncode == 0 and version.stdout.strip().startswith("raccoonsim ")
+    ok = subprocess.run(cmd + ["run", DEFAULT, "--days", "0.5", "-q", "--no-plot", "--out", str(tmp_path / "o")],
+                        capture_output=True, text=True, timeout=300, cwd=root)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["sim_days"] == 0.5
+    bad = subprocess.run(cmd + ["validate", str(tmp_path / "nope.yaml")], capture_output=True, text=True,
+                         timeout=120, cwd=root)
+    assert bad.returncode == 2
+    one_line_error(bad.stderr, "nope.yaml", "no such file")
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_a_killed_long_run_keeps_the_days_already_simulated(sig, tmp_path):
     """A real process, stopped mid-run: exit 130, no DIR/, and DIR.partial/ readable."""

@@ -498,3 +498,31 @@ def test_the_mppt_backs_off_to_what_a_full_pack_accepts():
     p2, s2 = _back_off(np.array([0.0, 0.5]), np.array([0.2, 0.2]), np.array([1.8, 1.8]),
                        np.array([0.011, 0.011]), np.array([5.9, 0.0]), 0.9)
     assert p2[0] == pytest.approx(float(panel)) and s2[1] == 0.0 and p2[1] == pytest.approx(0.7 / 0.9)
+
+
+def test_the_summary_is_the_balance_of_the_buses_ledger(tmp_path):
+    """summarize on a run's bus by hand: Wh = J / 3600, the balance's error, energy-positive from its four conditions."""
+    from raccoonsim.hardware import battery as bat
+    from raccoonsim.sim.summary import summarize
+
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-monitoring.yaml", days=1)
+    res = raccoonsim.run(sc)
+    bus, led = res.bus, res.bus.ledger
+    s = summarize(bus, name="x", policy="y", mission={"tasks_due": 3}, wall_s=1.5, complete=False)
+    assert (s["name"], s["policy"], s["wall_s"], s["complete"], s["tasks_due"]) == ("x", "y", 1.5, False, 3)
+    assert s["harvested_wh"] == led.harvested_j / 3600.0 == pytest.approx(res.summary["harvested_wh"], rel=1e-15)
+    stored0 = bat.stored_energy_j(bus.bstate0, bus.bp) / 3600.0
+    stored1 = bat.stored_energy_j(bus.bstate, bus.bp) / 3600.0
+    assert s["delta_stored_wh"] == pytest.approx(stored1 - stored0, rel=1e-12)
+    rest = (led.logic_j + led.motor_j + led.sensor_loss_j + led.charger_loss_j + led.converter_loss_j
+            + led.battery_loss_j) / 3600.0 + (stored1 - stored0)
+    assert s["energy_balance_error_wh"] == pytest.approx(led.harvested_j / 3600.0 - rest, abs=1e-12)
+    assert s["energy_balance_rel"] == s["energy_balance_error_wh"] / s["harvested_wh"]
+    assert s["energy_positive"] == (bus.brownouts == 0 and bus.motor_stops == 0 and bus.min_soc > 0
+                                    and bus.min_voltage_v > bus.bp.v_min)
+    # the run's own summary is summarize's, with the mission's keys and the wall time
+    again = summarize(bus, name=sc.name, policy=sc.policy.kind,
+                      mission={k: res.summary[k] for k in ("tasks_due", "tasks_done", "task_completion",
+                                                           "tasks_deferred", "max_gap_s")},
+                      wall_s=res.summary["wall_s"], complete=True)
+    assert again == res.summary and list(again) == list(res.summary)

@@ -413,3 +413,15 @@ def test_on_a_straight_wire_a_move_depends_only_on_its_length_and_direction(p, h
     for x0, x1 in ((6.0, 6.3), (9.7, 11.65), (13.25, 5.45), (12.7, 14.649999999999999), (3.1, 2.9)):
         length = abs(x1 - x0)
         assert mot.move_profile(x0, x1, g, p) == mot.move_profile(0.0, math.copysign(length, x1 - x0), g, p)
+
+
+def test_a_moves_rail_cost_is_move_profiles_time_and_mean_power(p):
+    geom = WireGeometry.from_wire(Wire(height_b_m=6.0, sag_m=0.5))
+    for x0, x1 in ((2.0, 25.0), (25.0, 2.0), (10.0, 10.4)):
+        ms = mot.move_profile(x0, x1, geom, p)
+        assert mot.move_rail_power(x0, x1, geom, p) == (ms.duration_s, ms.mean_power_w)
+        dur, e = mot.move_rail_cost(x0, x1, geom, p)
+        assert dur == ms.duration_s
+        assert e == ms.mean_power_w * ms.duration_s  # P T, the same product the planners used
+        assert e == pytest.approx(ms.energy_j, rel=1e-12)
+    assert mot.move_rail_cost(7.0, 7.0, geom, p) == (0.0, 0.0)

@@ -119,3 +119,19 @@ def test_resume_detects_a_replay_that_does_not_match(tmp_path, capsys):
     assert main(["run", DEFAULT, "--days", "3", "-q", "--no-plot", "--resume", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert "does not reproduce" in err and len(err.splitlines()) == 1
+
+
+def test_the_digests_are_sha256_of_sorted_json_and_see_the_state(tmp_path):
+    import hashlib
+
+    import raccoonsim
+    from raccoonsim.sim.checkpoint import sha256_of, state_digest
+
+    assert sha256_of({"b": 1, "a": [2.5, None]}) == hashlib.sha256(b'{"a": [2.5, null], "b": 1}').hexdigest()
+    assert sha256_of({"p": tmp_path}) == hashlib.sha256(f'{{"p": "{tmp_path}"}}'.encode()).hexdigest()
+    res = raccoonsim.run(raccoonsim.load_scenario(DEFAULT, days=0.5))
+    bus = res.bus
+    d = state_digest(bus, [])
+    assert d == state_digest(bus, []) and d != state_digest(bus, [{}])  # the events' count counts
+    bus.sensor.rng.random()  # the sensor's generator drawn once more: another state
+    assert state_digest(bus, []) != d

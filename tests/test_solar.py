@@ -78,3 +78,91 @@ def test_the_in_place_cell_temperature_and_pvwatts_are_pvlibs_numbers():
     assert np.array_equal(t, t_ref)
     p = panel.pvwatts_w(e.copy(), t, 2.0, -0.004, out=np.empty_like(e))
     assert np.array_equal(p, p_ref)
+
+
+def _run_table(days=2.0):
+    from raccoonsim.environment.solar import SunTable
+
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", days=days)
+    site = sc.site
+    return sc, SunTable.for_run(sc.start_timestamp(), days * 86400.0, site.latitude_deg, site.longitude_deg,
+                                site.altitude_m)
+
+
+def test_the_sun_table_is_pvlibs_sun_at_its_entries_and_linear_between():
+    sc, table = _run_table()
+    site = sc.site
+    assert table.step_s == 120.0 and table.t_s[0] == 0.0 and table.t_s[-1] == 4 * 86400.0 - 120.0
+    # at the entries: pvlib's own solar position (SPA), to a thousandth of a degree
+    t = np.array([0.0, 6 * 3600.0, 13 * 3600.0 + 240.0, 20 * 3600.0, 30 * 3600.0])
+    times = pd.DatetimeIndex(sc.start_timestamp() + pd.to_timedelta(t, unit="s"))
+    ref = pvlib.solarposition.get_solarposition(times, site.latitude_deg, site.longitude_deg, site.altitude_m,
+                                                temperature=12.0)
+    for k, ts in enumerate(t):
+        az, el = table.at(ts)
+        assert abs((az - ref["azimuth"].iloc[k] + 180.0) % 360.0 - 180.0) < 1e-3
+        assert abs(el - ref["apparent_elevation"].iloc[k]) < 1e-3
+    # between two entries, a quarter of the way: the linear interpolation by hand
+    i = int(13 * 3600 / 120)
+    az, el = table.at(table.t_s[i] + 30.0)
+    assert el == pytest.approx(0.75 * table.elevation_deg[i] + 0.25 * table.elevation_deg[i + 1], abs=1e-12)
+    a0, a1 = np.degrees(table.azimuth_rad[i:i + 2])
+    assert az == pytest.approx((0.75 * a0 + 0.25 * a1) % 360.0, abs=1e-9)
+    # outside the table: its ends
+    assert table.at(-500.0) == table.at(0.0)
+    assert table.at(1e9)[1] == pytest.approx(table.elevation_deg[-1], abs=1e-4)
+
+
+def test_the_sun_table_is_the_one_the_engine_interpolated_before():
+    """The table and its read-out as the engine computed them in place (same operations)."""
+    import math
+
+    sc, table = _run_table()
+    site = sc.site
+    t = np.arange(0.0, 2 * 86400.0 + 2 * 86400.0, 120.0)
+    sp = solar_position(pd.DatetimeIndex(sc.start_timestamp() + pd.to_timedelta(t, unit="s")),
+                        site.latitude_deg, site.longitude_deg, site.altitude_m)
+    az = np.unwrap(np.radians(sp["azimuth"].to_numpy(dtype=float)))
+    el = sp["apparent_elevation"].to_numpy(dtype=float)
+    np.testing.assert_array_equal(table.t_s, t)
+    np.testing.assert_array_equal(table.azimuth_rad, az)
+    np.testing.assert_array_equal(table.elevation_deg, el)
+    for ts in (0.0, 1234.5, 43210.0, 86399.9, 3 * 86400.0 + 17.0):
+        u = min(max(ts / 120.0, 0.0), t.size - 1.000001)
+        i = int(u)
+        f = u - i
+        assert table.at(ts) == (math.degrees(az[i] + (az[i + 1] - az[i]) * f) % 360.0,
+                                float(el[i] + (el[i + 1] - el[i]) * f))
+
+
+def test_next_sun_looks_every_ten_minutes_for_the_first_time_above():
+    from raccoonsim.environment.solar import SunTable
+
+    t = np.arange(0.0, 86400.0, 120.0)
+    table = SunTable(t, np.zeros_like(t), np.where(t >= 21720.0, 8.0, -3.0), 120.0)  # up at 06:02
+    assert table.next_sun_s(0.0, 5.0) == 22200.0  # the first 10-minute entry after 06:02 (06:10)
+    assert table.next_sun_s(0.0, 5.0, every_s=120.0) == 21720.0
+    assert table.next_sun_s(30000.0, 5.0) == 30000.0  # up already
+    assert table.next_sun_s(0.0, 10.0) == float("inf")  # never that high
+
+
+def test_the_field_function_is_the_engines_field_with_the_runs_seeds():
+    from raccoonsim.environment.field import COMPONENTS, component_seeds, field_of_day, power_field
+    from raccoonsim.sim.engine import Engine
+
+    sc = raccoonsim.load_scenario("scenarios/crystal-cove-clouds-28d.yaml", days=2)
+    want = Engine(sc).field.day(1)
+    got = field_of_day(sc, 1)
+    np.testing.assert_array_equal(got.pv_mpp_w, want.pv_mpp_w)
+    assert got.times.equals(want.times)
+    # the seeds: the scenario's SeedSequence's children, spawned in COMPONENTS' order
+    assert COMPONENTS == ("canopy", "weather", "sensors", "policy")
+    seeds = component_seeds(sc.seed)
+    for k, name in enumerate(COMPONENTS):
+        assert seeds[name].entropy == sc.seed and seeds[name].spawn_key == (k,)
+    other = power_field(sc, dict(seeds, weather=np.random.SeedSequence(sc.seed + 1)))
+    try:
+        assert not np.array_equal(other.day(1).pv_mpp_w, want.pv_mpp_w)  # other clouds, same stand
+        np.testing.assert_array_equal(other.raster.top_m, Engine(sc).field.raster.top_m)
+    finally:
+        other.close()

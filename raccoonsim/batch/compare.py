@@ -57,7 +57,7 @@ def compare(sc: Scenario, policies: list[str], source: str | None = None,
                      "net_wh": net_wh(s), "oracle_fraction": np.nan, "distance_m": s["distance_m"],
                      "min_soc": s["min_soc"], "energy_positive": bool(s["energy_positive"]),
                      "curtailed_wh": s["curtailed_wh"],
-                     # the mission's record (raccoonsim.mission): 0 due, 1.0 complete without one
+                     # the mission's record (raccoonsim.sim.mission): 0 due, 1.0 complete without one
                      "tasks_due": s["tasks_due"], "tasks_done": s["tasks_done"],
                      "task_completion": s["task_completion"], "max_gap_s": s["max_gap_s"]})
         if on_done is not None:

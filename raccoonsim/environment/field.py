@@ -5,8 +5,8 @@
     T_cell(t, s) = Faiman(E_poa, T_air(t), wind(t))
     pv_mpp_w(t, s) = PVWatts(E_poa, T_cell, P_stc, gamma)   or the CEC single-diode model
 
-The sky (clear, clouds, file) comes from :mod:`raccoonsim.weather`, the open-sky plane of
-array from :mod:`raccoonsim.solar`, the canopy factors from :mod:`raccoonsim.canopy`: T the
+The sky (clear, clouds, file) comes from :mod:`raccoonsim.environment.weather`, the open-sky plane of
+array from :mod:`raccoonsim.environment.solar`, the canopy factors from :mod:`raccoonsim.environment.canopy`: T the
 leaf-on beam transmittance, SVF the sky view, H the horizon view, and f the day's leaf
 factor (deciduous seasons; 1 for evergreens, taken at the day's middle). Perez's
 circumsolar diffuse comes from around the sun and is shaded like the beam; the isotropic

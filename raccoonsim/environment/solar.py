@@ -1,7 +1,7 @@
 """Sun geometry and plane-of-array irradiance, from pvlib (the panel's power: :mod:`raccoonsim.hardware.panel`).
 
 pvlib's names (``ghi``, ``dni``, ``dhi``, ``apparent_elevation``) stay inside this module and
-:mod:`raccoonsim.weather` (which makes the sky: clear, cloudy or from a file); what leaves
+:mod:`raccoonsim.environment.weather` (which makes the sky: clear, cloudy or from a file); what leaves
 them carries our unit suffixes.
 
 Sources
@@ -12,7 +12,7 @@ Sources
 - Plane of array: isotropic sky (Liu & Jordan 1963) or Perez et al. (1990), Solar Energy
   44(5), doi:10.1016/0038-092X(90)90055-H, via ``pvlib.irradiance``. Perez's sky diffuse
   splits into an isotropic part, a circumsolar part (light from around the sun's disc) and a
-  horizon band; :mod:`raccoonsim.field` shades each through the canopy as it should.
+  horizon band; :mod:`raccoonsim.environment.field` shades each through the canopy as it should.
 - Cell temperature: Faiman (2008), doi:10.1002/pip.813, via ``pvlib.temperature.faiman``.
 - DC power: PVWatts (Dobos 2014, NREL/TP-6A20-62641) via ``pvlib.pvsystem.pvwatts_dc``, or
   the CEC single-diode model (De Soto et al. 2006, Solar Energy 80(1),

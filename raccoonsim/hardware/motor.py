@@ -201,7 +201,8 @@ def energy_per_m_j(slope_rad, direction, p: MotorParams, rail_v: float | None = 
 
 
 def move_duration_s(distance_m, p: MotorParams):
-    """|distance| / cruise speed (the set speed, no start-up; kept for compatibility)."""
+    """|distance| / the set speed [s]: the cruise time, without the start-up transient or a
+    slope-limited speed (:func:`move_profile` has both)."""
     return np.abs(np.asarray(distance_m, dtype=float)) / p.speed_m_s
 
 
@@ -394,7 +395,7 @@ def move_profile(x0_m: float, x1_m: float, geometry, p: MotorParams, rail_v: flo
     transient at the starting slope: a cached simulation from rest over a settling window
     W gives extra time t(W) - W / v_ss and extra energy E(W) - P_ss W / v_ss. A move shorter
     than W is read off that simulation directly (t, E at its distance). ``geometry`` is a
-    :class:`raccoonsim.wire.WireGeometry` (anything with ``slope_at(s)``).
+    :class:`raccoonsim.hardware.wire.WireGeometry` (anything with ``slope_at(s)``).
     """
     v_rail = _rail(p, rail_v)
     dist = abs(float(x1_m) - float(x0_m))

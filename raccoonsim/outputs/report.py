@@ -181,7 +181,7 @@ def daily_energy_figure(daily: pd.DataFrame):
 
 
 def position_field_figure(ts: pd.DataFrame, field_day=None):
-    """Position over the first day's field (a :class:`raccoonsim.field.DayField`), or, with no
+    """Position over the first day's field (a :class:`raccoonsim.environment.field.DayField`), or, with no
     field, over the whole run coloured by ``pv_power_w``."""
     plt = _plt()
     from matplotlib.colors import LogNorm
@@ -198,9 +198,9 @@ def position_field_figure(ts: pd.DataFrame, field_day=None):
         ax.set_xlabel(f"local time [h] on {field_day.times[0]:%Y-%m-%d} ({field_day.times.tz})")
     else:
         pv = np.maximum(ts["pv_power_w"].to_numpy(dtype=float), 1e-3)
-        sc = ax.scatter(ts["time"], ts["position_m"], c=pv, s=3, cmap="magma",
-                        norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
-        fig.colorbar(sc, ax=ax, label="panel power where the robot was [W]")
+        points = ax.scatter(ts["time"], ts["position_m"], c=pv, s=3, cmap="magma",
+                            norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
+        fig.colorbar(points, ax=ax, label="panel power where the robot was [W]")
         ax.set_xlabel(f"local time ({ts['time'].dt.tz})")
     ax.set_ylabel("position on the wire [m]")
     return fig
@@ -254,7 +254,7 @@ class FieldNote:
 def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any], field_day=None,
                 field_note: FieldNote | None = None, step_s: float | None = None) -> str:
     """The report page for one run (its time series, events, summary and, if any, its first day's field)."""
-    e = html.escape
+    esc = html.escape
     daily = daily_energy_wh(ts, step_s)
     traces = search_traces(events)
     name = str(summary.get("name", "run"))
@@ -265,18 +265,18 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
                          "(same stand, clouds and seed as the run).")
     else:
         field_caption = ("The power field could not be re-created"
-                         + (f" ({e(note.reason)})" if note.reason else "")
+                         + (f" ({esc(note.reason)})" if note.reason else "")
                          + ": the robot's position over the whole run, coloured by the panel power "
                            "where it was (pv_power_w).")
     parts = [(f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-              f"<title>raccoonsim report: {e(name)}</title><style>{CSS}</style></head><body>"),
-             f"<h1>raccoonsim report: {e(name)}</h1>",
-             f"<p>policy <b>{e(str(summary.get('policy', '?')))}</b>, {_fmt(summary.get('sim_days'))} simulated days, "
+              f"<title>raccoonsim report: {esc(name)}</title><style>{CSS}</style></head><body>"),
+             f"<h1>raccoonsim report: {esc(name)}</h1>",
+             f"<p>policy <b>{esc(str(summary.get('policy', '?')))}</b>, {_fmt(summary.get('sim_days'))} simulated days, "
              f"energy-positive: <b>{'yes' if summary.get('energy_positive') else 'NO'}</b>"
              + ("" if summary.get("complete", True) else " — <b>incomplete run</b>") + "</p>"]
 
     def section(sid: str, title: str, fig, caption: str) -> None:
-        parts.append(f"<section id=\"{sid}\"><h2>{e(title)}</h2><figure><img alt=\"{e(title)}\" "
+        parts.append(f"<section id=\"{sid}\"><h2>{esc(title)}</h2><figure><img alt=\"{esc(title)}\" "
                      f"src=\"{figure_data_uri(fig)}\"><figcaption>{caption}</figcaption></figure>")
 
     section("soc-voltage", "State of charge and battery voltage", soc_voltage_figure(ts),
@@ -302,7 +302,7 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
     parts.append("<section id=\"summary\"><h2>Summary</h2><table id=\"summary-table\">"
                  "<tr><th>key</th><th>value</th><th>unit</th></tr>")
     for k, v, u in summary_rows(summary):
-        parts.append(f"<tr><td>{e(k)}</td><td class=\"num\">{e(v)}</td><td>{e(u)}</td></tr>")
+        parts.append(f"<tr><td>{esc(k)}</td><td class=\"num\">{esc(v)}</td><td>{esc(u)}</td></tr>")
     parts.append("</table><p>Keys as in summary.json (docs/outputs.md).</p></section></body></html>\n")
     return "\n".join(parts)
 

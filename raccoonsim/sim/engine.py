@@ -46,13 +46,32 @@ from .summary import summarize
 
 @dataclass
 class RunResult:
+    """A finished (or interrupted) run: its summary, where its outputs are, and its bus's final state."""
+
     summary: dict[str, Any]
     out_dir: Path | None
     bus: PowerBus = field(repr=False)
 
 
 class Engine:
-    """Wires the scenario's components into SimPy processes and runs them."""
+    """Wires the scenario's components into SimPy processes and runs them.
+
+    Parameters
+    ----------
+    scenario : raccoonsim.schema.scenario.Scenario
+        The validated scenario.
+    source : str, optional
+        The scenario's file, recorded in the provenance.
+
+    Attributes
+    ----------
+    seeds : dict
+        The run's :func:`raccoonsim.environment.field.component_seeds`.
+    field : raccoonsim.environment.field.PowerField
+        The power field, from ``seeds`` (:func:`raccoonsim.environment.field.power_field`).
+    wire, motor, faults, mission
+        The wire's geometry, the drive, the fault schedule and the mission's schedule.
+    """
 
     def __init__(self, scenario: Scenario, source: str | None = None):
         self.scenario = scenario
@@ -287,13 +306,13 @@ class Engine:
 
     def _task(self, env: simpy.Environment, bus: PowerBus, task):
         """One task: announced, arbitrated (``energy_aware``), then done or deferred."""
-        m = self.scenario.mission
+        spec = self.scenario.mission
         name, what = task.event, task.label
         if self.mission.announce(task):
             bus.events.append(event_row(env.now, f"{name}_due", bus, detail=what))
-        if m.arbitration == "energy_aware":
+        if spec.arbitration == "energy_aware":
             bus.sync()  # the pack's state now, not the deferred integration's
-            decision = arbitrate(task, env.now, bus.position_m, m, logic_w=bus.logic_w, buck=bus.buck,
+            decision = arbitrate(task, env.now, bus.position_m, spec, logic_w=bus.logic_w, buck=bus.buck,
                                  boost=bus.boost, bstate=bus.bstate, bp=bus.bp, geometry=self.wire,
                                  motor=self.motor, sun=self.sun())
             if not decision.start:
@@ -303,17 +322,17 @@ class Engine:
         bus.events.append(event_row(env.now, f"{name}_started", bus, detail=what))
         if task.kind == "uplink":
             bus.advance(env.now)
-            bus.set_payload(m.radio_power_w)
-            yield env.timeout(m.radio_energy_j / m.radio_power_w)
+            bus.set_payload(spec.radio_power_w)
+            yield env.timeout(spec.radio_energy_j / spec.radio_power_w)
             bus.advance(env.now)
             bus.set_payload(0.0)
         else:
             back = bus.position_m
-            self._motion_proc = env.process(self._motion(env, bus, m.stations[task.station].position_m))
+            self._motion_proc = env.process(self._motion(env, bus, spec.stations[task.station].position_m))
             yield self._motion_proc
             bus.advance(env.now)
-            bus.set_payload(m.sample_power_w)
-            yield env.timeout(m.sample_duration_s)
+            bus.set_payload(spec.sample_power_w)
+            yield env.timeout(spec.sample_duration_s)
             bus.advance(env.now)
             bus.set_payload(0.0)
             self._motion_proc = env.process(self._motion(env, bus, back))

@@ -63,35 +63,75 @@ def move_battery_cost(x0_m: float, x1_m: float, geometry, motor: mot.MotorParams
     return dur, float(conv.drawn_w(w, boost)) * dur
 
 
-def task_energy_j(kind: str, station_m: float | None, x0_m: float, m: Mission,
+def task_energy_j(kind: str, station_m: float | None, x0_m: float, mission: Mission,
                   move_cost: Callable[[float, float], tuple[float, float]],
                   payload_draw_w: Callable[[float], float]) -> tuple[float, float]:
-    """(E_task [J], duration [s]) of a task from the robot's position ``x0_m``.
+    """A task's predicted battery-side energy E_task and its duration, from the robot at ``x0_m``.
 
-    A sample: the move there and back (``move_cost(a, b)`` gives its duration and battery-side
-    energy), plus the payload's extra battery-side draw ``payload_draw_w(sample_power_w)`` over
-    ``sample_duration_s``. An uplink: the radio's extra draw over radio_energy_j / radio_power_w.
+    A sample: E_task = P_extra(sample_power_w) sample_duration_s + E(x0 -> station) +
+    E(station -> x0), each move's energy and time from ``move_cost`` (no move closer than
+    1 nm). An uplink: T = radio_energy_j / radio_power_w, E_task = P_extra(radio_power_w) T.
+
+    Parameters
+    ----------
+    kind : str
+        ``"sample"`` or ``"uplink"``.
+    station_m : float or None
+        The station's position [m] (a sample's).
+    x0_m : float
+        The robot's position [m].
+    mission : raccoonsim.schema.scenario.Mission
+        The payload's and the radio's powers and durations.
+    move_cost : callable
+        ``(a_m, b_m) -> (duration [s], battery-side energy [J])`` of a move.
+    payload_draw_w : callable
+        A load's extra battery-side draw [W] for its power at the rail [W].
+
+    Returns
+    -------
+    tuple of float
+        (E_task [J], duration [s]).
     """
     if kind == "uplink":
-        dur = m.radio_energy_j / m.radio_power_w
-        return payload_draw_w(m.radio_power_w) * dur, dur
-    e, dur = payload_draw_w(m.sample_power_w) * m.sample_duration_s, m.sample_duration_s
+        duration_s = mission.radio_energy_j / mission.radio_power_w
+        return payload_draw_w(mission.radio_power_w) * duration_s, duration_s
+    energy_j = payload_draw_w(mission.sample_power_w) * mission.sample_duration_s
+    duration_s = mission.sample_duration_s
     for a, b in ((x0_m, station_m), (station_m, x0_m)):
         if abs(b - a) > 1e-9:
-            d, ej = move_cost(a, b)
-            e += ej
-            dur += d
-    return e, dur
+            move_s, move_j = move_cost(a, b)
+            energy_j += move_j
+            duration_s += move_s
+    return energy_j, duration_s
 
 
 def need_until_sun_j(logic_draw_w: float, after_s: float, sun_s: float, horizon_s: float = 3 * 86400.0) -> float:
-    """The logic's battery-side energy from ``after_s`` until the next expected sun ``sun_s``
-    (none if the sun is up; at most ``horizon_s`` of it: no sun in sight is not an infinite need)."""
+    """The logic's battery-side need until the next expected sun, E_need = P min(max(t_sun - t, 0), H).
+
+    None if the sun is up; at most ``horizon_s`` of it (no sun in sight is not an infinite need).
+
+    Parameters
+    ----------
+    logic_draw_w : float
+        The logic's battery-side draw P [W].
+    after_s : float
+        From when t [s] (the task's end).
+    sun_s : float
+        The next expected sun t_sun [s] (``inf``: none in the table).
+    horizon_s : float
+        The longest need counted H [s].
+
+    Returns
+    -------
+    float
+        E_need [J].
+    """
     return logic_draw_w * min(max(sun_s - after_s, 0.0), horizon_s)
 
 
 def should_start(stored_j: float, task_j: float, need_j: float, reserve_j: float) -> bool:
-    """The energy barrier: keep ``reserve_j`` after the task and the need until the next sun."""
+    """The energy barrier E - E_task - E_need >= E(reserve_soc): the task keeps the reserve
+    after itself and the logic's need until the next sun (all in J)."""
     return stored_j - task_j - need_j >= reserve_j
 
 
@@ -136,7 +176,7 @@ class Task:
         return "uplink" if self.kind == "uplink" else f"station {self.station}"
 
 
-def arbitrate(task: Task, now_s: float, position_m: float, m: Mission, *, logic_w: float,
+def arbitrate(task: Task, now_s: float, position_m: float, mission: Mission, *, logic_w: float,
               buck: conv.ConverterParams, boost: conv.ConverterParams, bstate: bat.BatteryState,
               bp: bat.BatteryParams,
               geometry, motor: mot.MotorParams, sun: SunTable) -> Arbitration:
@@ -147,7 +187,7 @@ def arbitrate(task: Task, now_s: float, position_m: float, m: Mission, *, logic_
     cost (:func:`move_battery_cost`) and the payload's extra draw through the buck,
     P_in(P_logic + P) - P_in(P_logic); E_need from :func:`need_until_sun_j` at the logic's
     battery-side draw P_in(P_logic) from the task's end until the table's next sun above
-    ``m.sun_elevation_deg`` (looked up every 10 min); the reserve E(reserve_soc) at the pack's
+    ``mission.sun_elevation_deg`` (looked up every 10 min); the reserve E(reserve_soc) at the pack's
     present capacity.
 
     Parameters
@@ -158,7 +198,7 @@ def arbitrate(task: Task, now_s: float, position_m: float, m: Mission, *, logic_
         Now [s since the run's start].
     position_m : float
         The robot's position [m].
-    m : raccoonsim.schema.scenario.Mission
+    mission : raccoonsim.schema.scenario.Mission
         The mission's parameters.
     logic_w : float
         The logic rail's load [W].
@@ -180,15 +220,15 @@ def arbitrate(task: Task, now_s: float, position_m: float, m: Mission, *, logic_
     Arbitration
         Whether the task starts now, and E, E_task, E_need and the reserve [J].
     """
-    station_m = m.stations[task.station].position_m if task.kind == "sample" else None
+    station_m = mission.stations[task.station].position_m if task.kind == "sample" else None
     task_j, dur = task_energy_j(
-        task.kind, station_m, position_m, m, lambda a, b: move_battery_cost(a, b, geometry, motor, boost),
+        task.kind, station_m, position_m, mission, lambda a, b: move_battery_cost(a, b, geometry, motor, boost),
         lambda w: float(conv.drawn_w(logic_w + w, buck) - conv.drawn_w(logic_w, buck)))
     after = now_s + dur
     need_j = need_until_sun_j(float(conv.drawn_w(logic_w, buck)), after,
-                              sun.next_sun_s(after, m.sun_elevation_deg))
+                              sun.next_sun_s(after, mission.sun_elevation_deg))
     stored = bat.stored_energy_j(bstate, bp, include_rc=False)
-    reserve = 3600.0 * bat.stored_energy_wh(m.reserve_soc, bp, bstate.capacity_ah)
+    reserve = 3600.0 * bat.stored_energy_wh(mission.reserve_soc, bp, bstate.capacity_ah)
     return Arbitration(should_start(stored, task_j, need_j, reserve), stored, task_j, need_j, reserve)
 
 
@@ -205,12 +245,13 @@ class MissionState:
     tasks: list[Task] = field(default_factory=list)
 
     @classmethod
-    def from_scenario(cls, m: Mission, end_s: float) -> MissionState:
-        st = cls(m, end_s, [[0.0] for _ in m.stations])
-        st.tasks = [Task("sample", i, s.interval_s) for i, s in enumerate(m.stations)]
-        if m.stations:
-            st.tasks.append(Task("uplink", None, m.uplink_interval_s))
-        return st
+    def from_scenario(cls, params: Mission, end_s: float) -> MissionState:
+        """Every station due ``interval_s`` after the start, the uplink ``uplink_interval_s``."""
+        state = cls(params, end_s, [[0.0] for _ in params.stations])
+        state.tasks = [Task("sample", i, station.interval_s) for i, station in enumerate(params.stations)]
+        if params.stations:
+            state.tasks.append(Task("uplink", None, params.uplink_interval_s))
+        return state
 
     @property
     def active(self) -> bool:
