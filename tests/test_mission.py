@@ -190,6 +190,14 @@ def test_the_arbitration_by_hand():
         .need_j == 0.25 * 200.0
     assert arbitrate(uplink, 10180.0, 10.0, m, **{**kw, "sun": _hand_arbitration_case(sun_at_s=0.0)[3]["sun"]}) \
         .need_j == 0.0
+    # the need counts from the task's end: an uplink from 10,190 s ends at 10,210 s, after a
+    # 10-minute sun at 10,200 s, so the next sun is the one at 30,000 s
+    from raccoonsim.environment.solar import SunTable
+
+    t = kw["sun"].t_s
+    brief = SunTable(t, np.zeros_like(t), np.where((t >= 30000.0) | ((t >= 10200.0) & (t < 10800.0)), 20.0, -10.0),
+                     120.0)
+    assert arbitrate(uplink, 10190.0, 10.0, m, **{**kw, "sun": brief}).need_j == 0.25 * (30000.0 - 10210.0)
     assert arbitrate(uplink, 9980.0, 10.0, m, **{**kw, "sun": _hand_arbitration_case(sun_at_s=29880.0)[3]["sun"]}) \
         .need_j == 0.25 * (30000.0 - 10000.0)
     # a sample 4 m away: each way the move's rail power through the boost (1 / 0.8) for its time,
