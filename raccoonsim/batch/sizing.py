@@ -113,8 +113,31 @@ def size(scenario: str | Path, key: str, lo: float, hi: float, min_soc: float | 
          client: Any = None, scheduler: str | None = None, workers: int | None = None) -> SizeResult:
     """The smallest ``key`` in ``[lo, hi]`` for which ``scenario`` passes (see the module doc).
 
-    ``tol`` defaults to 1 % of ``hi - lo`` (1 for an integer key). Runs on ``client``, or on
-    the cluster at ``scheduler``, or on a LocalCluster of ``workers`` processes.
+    Parameters
+    ----------
+    scenario : str or path
+        The scenario file.
+    key : str
+        The numeric scenario key sized, e.g. ``battery.capacity_ah``.
+    lo, hi : float
+        The interval searched, in the key's unit.
+    min_soc : float, optional
+        Also require the SOC to stay at or above this.
+    tol : float, optional
+        Width of the final bracket, in the key's unit (default: 1 % of ``hi - lo``; 1 for an
+        integer key).
+    days : float, optional
+        Override ``simulation.duration_days``.
+    overrides : sequence of str
+        ``KEY=VALUE`` overrides, as ``--set``.
+    client, scheduler, workers
+        Run on ``client``, or on the Dask cluster at ``scheduler``, or on a LocalCluster of
+        ``workers`` processes.
+
+    Returns
+    -------
+    SizeResult
+        The value found, its run's summary, the failing value below it and how the search went.
     """
     kind = key_type(key)
     if kind is None:

@@ -216,8 +216,30 @@ def run_sweep(sweep: str | Path | Plan | dict[str, Any], out_dir: str | Path, cl
               progress: Callable[[int, int], None] | None = None) -> SweepResult:
     """Run a sweep (a file, a mapping as in a file, or a :class:`Plan`) into ``out_dir``.
 
-    On ``client`` if given, else on the cluster at ``scheduler``, else on a LocalCluster of
-    ``workers`` processes, started only if some run is not done yet.
+    Parameters
+    ----------
+    sweep : str, path, dict or Plan
+        The sweep (docs/sweeps.md).
+    out_dir : str or path
+        Where the rows and ``summary.parquet`` go; a rerun into it resumes the sweep.
+    client, scheduler, workers
+        On ``client`` if given, else on the cluster at ``scheduler``, else on a LocalCluster of
+        ``workers`` processes, started only if some run is not done yet.
+    timeseries : bool
+        Also write each run's time series and events.
+    retry_failed : bool
+        Run again the runs recorded with an error.
+    warm_cache : bool
+        Run one run per distinct canopy before the rest of its runs.
+    days : float, optional
+        Override the sweep's days (for a file or a mapping).
+    progress : callable, optional
+        ``progress(runs_done, runs_total)``.
+
+    Returns
+    -------
+    SweepResult
+        The output directory and the counts of runs: total, run now, already done, failed.
     """
     if isinstance(sweep, Plan):
         plan = sweep

@@ -49,7 +49,22 @@ class DayField:
 
 
 def wire_positions_m(length_m: float, spacing_m: float) -> np.ndarray:
-    """Positions from 0 to ``length_m`` inclusive, at most ``spacing_m`` apart, evenly spaced."""
+    """Positions from 0 to ``length_m`` inclusive, at most ``spacing_m`` apart, evenly spaced.
+
+    n = ceil(length_m / spacing_m) + 1 points (a ratio within 1e-9 of an integer counts as it).
+
+    Parameters
+    ----------
+    length_m : float
+        The wire's length [m].
+    spacing_m : float
+        The largest spacing [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        The positions [m], ascending.
+    """
     n = int(np.ceil(length_m / spacing_m - 1e-9)) + 1
     return np.linspace(0.0, length_m, n)
 

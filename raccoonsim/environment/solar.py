@@ -123,7 +123,31 @@ class PlaneOfArray:
 
 def plane_of_array(sun: SunSky, tilt_deg: float, surface_azimuth_deg: float, albedo: float,
                    model: str = "isotropic") -> PlaneOfArray:
-    """Beam, sky-diffuse (with its parts) and ground-reflected irradiance on the panel."""
+    """Beam, sky-diffuse (with its parts) and ground-reflected irradiance on the panel.
+
+    ``pvlib.irradiance.get_total_irradiance`` (beam and ground: E_b cos(AOI) and
+    GHI albedo (1 - cos tilt) / 2), the sky's diffuse isotropic (Liu & Jordan 1963) or split
+    by ``pvlib.irradiance.perez`` (Perez et al. 1990) into its isotropic, circumsolar and
+    horizon parts. The beam is zero with the sun down; NaNs (the sun below the horizon) are 0.
+
+    Parameters
+    ----------
+    sun : SunSky
+        The sun and the open-sky irradiance per step.
+    tilt_deg : float
+        The panel's tilt from horizontal [deg].
+    surface_azimuth_deg : float
+        The direction the panel faces [deg, compass].
+    albedo : float
+        The ground's reflectance [-].
+    model : str
+        ``"isotropic"`` or ``"perez"``.
+
+    Returns
+    -------
+    PlaneOfArray
+        The components [W/m2].
+    """
     kw = dict(surface_tilt=tilt_deg, surface_azimuth=surface_azimuth_deg, solar_zenith=sun.zenith_deg,
               solar_azimuth=sun.azimuth_deg)
     poa = pvlib.irradiance.get_total_irradiance(dni=sun.dni_w_m2, ghi=sun.ghi_w_m2, dhi=sun.dhi_w_m2,

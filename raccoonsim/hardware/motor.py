@@ -178,10 +178,27 @@ def cruise_speed_m_s(slope_rad, direction, p: MotorParams, rail_v: float | None 
 
 
 def steady_state(slope_rad, direction, p: MotorParams, rail_v: float | None = None):
-    """(duty, current [A], rail power [W]) at cruise, eq. (3); arrays broadcast.
+    """The drive at cruise, eq. (3): I = tau_L / kt + I0, V_m = I R + ke omega, duty = V_m / V_rail.
 
     Where the set speed needs more than the full rail, the state at duty 1 (the robot at
-    :func:`max_speed_m_s`)."""
+    :func:`max_speed_m_s`).
+
+    Parameters
+    ----------
+    slope_rad : float or array
+        The wire's slope, rising toward B [rad].
+    direction : float or array
+        +1 toward B, -1 toward A (arrays broadcast).
+    p : MotorParams
+        The drive.
+    rail_v : float, optional
+        The H-bridge's supply [V] (default ``p.rail_v``).
+
+    Returns
+    -------
+    tuple
+        (duty [-], current [A], rail power V_rail duty I [W]).
+    """
     v_rail = _rail(p, rail_v)
     i = motor_current_a(slope_rad, direction, p)
     omega = motor_shaft_speed_rad_s(p, cruise_speed_m_s(slope_rad, direction, p, rail_v))
@@ -394,8 +411,23 @@ def move_profile(x0_m: float, x1_m: float, geometry, p: MotorParams, rail_v: flo
     ``geometry.slope_at``):  T = sum(dl / v_c),  E = sum(P_c dl / v_c), plus the start-up
     transient at the starting slope: a cached simulation from rest over a settling window
     W gives extra time t(W) - W / v_ss and extra energy E(W) - P_ss W / v_ss. A move shorter
-    than W is read off that simulation directly (t, E at its distance). ``geometry`` is a
-    :class:`raccoonsim.hardware.wire.WireGeometry` (anything with ``slope_at(s)``).
+    than W is read off that simulation directly (t, E at its distance).
+
+    Parameters
+    ----------
+    x0_m, x1_m : float
+        Where the move starts and ends [m].
+    geometry : raccoonsim.hardware.wire.WireGeometry
+        The wire (anything with ``slope_at(s)``).
+    p : MotorParams
+        The drive.
+    rail_v : float, optional
+        The H-bridge's supply [V] (default ``p.rail_v``).
+
+    Returns
+    -------
+    MoveSummary
+        Duration [s], rail energy [J], mean rail power E / T [W], mean duty, distance [m].
     """
     v_rail = _rail(p, rail_v)
     dist = abs(float(x1_m) - float(x0_m))

@@ -53,8 +53,22 @@ def step_durations_s(ts: pd.DataFrame, step_s: float | None = None) -> np.ndarra
 def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFrame:
     """Energy per local day [Wh]: harvested, logic, motor, consumed (= logic + motor), net.
 
-    Each row's powers are means over its step, so a row contributes power × step; a row is
+    Each row's powers are means over its step, so a row contributes E = P dt / 3600; a row is
     counted in the local day its step starts in.
+
+    Parameters
+    ----------
+    ts : pandas.DataFrame
+        A run's ``timeseries.parquet`` (``time``, ``t_s``, ``harvested_power_w``,
+        ``load_power_w``, ``motor_power_w``).
+    step_s : float, optional
+        The grid step [s] (the last row's length; default: the median gap).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by the local day ``YYYY-MM-DD``: ``harvested_wh``, ``logic_wh``, ``motor_wh``,
+        ``consumed_wh``, ``net_wh``.
     """
     dt_h = step_durations_s(ts, step_s) / 3600.0
     day = ts["time"].dt.strftime("%Y-%m-%d")
@@ -331,9 +345,26 @@ def recreate_first_day_field(summary: dict[str, Any]):
 
 
 def write_report(run_dir: Path, out: Path | None = None, field: bool = True) -> Path:
-    """Read ``run_dir``'s outputs and write its report (default ``run_dir/report.html``).
+    """Read ``run_dir``'s outputs and write its report.
 
-    A missing directory or output file raises :class:`ScenarioError` naming it.
+    Parameters
+    ----------
+    run_dir : path
+        A finished run's directory (``summary.json``, ``timeseries.parquet``, ``events.parquet``).
+    out : path, optional
+        The HTML file (default ``run_dir/report.html``).
+    field : bool
+        Re-create the first day's power field for the position figure.
+
+    Returns
+    -------
+    pathlib.Path
+        The page written.
+
+    Raises
+    ------
+    ScenarioError
+        A missing directory or output file (named), or an unreadable one.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():

@@ -88,11 +88,25 @@ class Engine:
 
     def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None,
             resume: bool = False) -> RunResult:
-        """Run the scenario; with ``out_dir``, write its outputs there, a checkpoint at each
-        day's end. ``resume``: ``out_dir`` holds an interrupted run of the same scenario; the
-        days it finished are simulated again without writing (the run is deterministic: the
-        same scenario and seed give the same rows) and the state at its last checkpoint is
-        checked against the one recorded, then the run goes on writing from the next day."""
+        """Run the scenario; with ``out_dir``, write its outputs there, a checkpoint at each day's end.
+
+        Parameters
+        ----------
+        out_dir : path, optional
+            Where to write the outputs (none: nothing is written).
+        progress : callable, optional
+            ``progress(days_done, days_total)`` at each simulated day's end.
+        resume : bool
+            ``out_dir`` holds an interrupted run of the same scenario: the days it finished are
+            simulated again without writing (the run is deterministic: the same scenario and
+            seed give the same rows), the state at its last checkpoint is checked against the
+            one recorded (:mod:`raccoonsim.sim.checkpoint`), then the run goes on writing from
+            the next day.
+
+        Returns
+        -------
+        RunResult
+        """
         scenario = self.scenario
         wall0 = time.perf_counter()
         meta = provenance(scenario.to_dict(), self.source)
