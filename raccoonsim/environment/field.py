@@ -242,7 +242,7 @@ def component_seeds(seed: int) -> dict[str, np.random.SeedSequence]:
     return dict(zip(COMPONENTS, np.random.SeedSequence(seed).spawn(len(COMPONENTS))))
 
 
-def power_field(sc: Scenario, seeds: dict[str, np.random.SeedSequence] | None = None) -> PowerField:
+def power_field(scenario: Scenario, seeds: dict[str, np.random.SeedSequence] | None = None) -> PowerField:
     """The scenario's power field, with the canopy's and the weather's seeds a run uses.
 
     The stand is drawn with ``numpy.random.default_rng(seeds["canopy"])`` and the clouds
@@ -252,25 +252,25 @@ def power_field(sc: Scenario, seeds: dict[str, np.random.SeedSequence] | None = 
 
     Parameters
     ----------
-    sc : raccoonsim.schema.scenario.Scenario
+    scenario : raccoonsim.schema.scenario.Scenario
         The validated scenario.
     seeds : dict, optional
-        The run's :func:`component_seeds` (default: spawned from ``sc.seed``).
+        The run's :func:`component_seeds` (default: spawned from ``scenario.seed``).
 
     Returns
     -------
     PowerField
     """
-    seeds = component_seeds(sc.seed) if seeds is None else seeds
-    return PowerField(sc, np.random.default_rng(seeds["canopy"]), seeds["weather"])
+    seeds = component_seeds(scenario.seed) if seeds is None else seeds
+    return PowerField(scenario, np.random.default_rng(seeds["canopy"]), seeds["weather"])
 
 
-def field_of_day(sc: Scenario, day: int = 0) -> DayField:
+def field_of_day(scenario: Scenario, day: int = 0) -> DayField:
     """One simulated day of the scenario's power field (:func:`power_field`), its shading saved.
 
     Parameters
     ----------
-    sc : raccoonsim.schema.scenario.Scenario
+    scenario : raccoonsim.schema.scenario.Scenario
         The validated scenario.
     day : int
         The simulated day, 0-based from the run's start.
@@ -280,7 +280,7 @@ def field_of_day(sc: Scenario, day: int = 0) -> DayField:
     DayField
         Available panel MPP power [W] on the day's time x wire-position grid.
     """
-    pf = power_field(sc)
+    pf = power_field(scenario)
     try:
         return pf.day(day)
     finally:
