@@ -5,8 +5,8 @@
     T_cell(t, s) = Faiman(E_poa, T_air(t), wind(t))
     pv_mpp_w(t, s) = PVWatts(E_poa, T_cell, P_stc, gamma)   or the CEC single-diode model
 
-The sky (clear, clouds, file) comes from :mod:`raccoonsim.weather`, the open-sky plane of
-array from :mod:`raccoonsim.solar`, the canopy factors from :mod:`raccoonsim.canopy`: T the
+The sky (clear, clouds, file) comes from :mod:`raccoonsim.environment.weather`, the open-sky plane of
+array from :mod:`raccoonsim.environment.solar`, the canopy factors from :mod:`raccoonsim.environment.canopy`: T the
 leaf-on beam transmittance, SVF the sky view, H the horizon view, and f the day's leaf
 factor (deciduous seasons; 1 for evergreens, taken at the day's middle). Perez's
 circumsolar diffuse comes from around the sun and is shaded like the beam; the isotropic
@@ -49,7 +49,22 @@ class DayField:
 
 
 def wire_positions_m(length_m: float, spacing_m: float) -> np.ndarray:
-    """Positions from 0 to ``length_m`` inclusive, at most ``spacing_m`` apart, evenly spaced."""
+    """Positions from 0 to ``length_m`` inclusive, at most ``spacing_m`` apart, evenly spaced.
+
+    n = ceil(length_m / spacing_m) + 1 points (a ratio within 1e-9 of an integer counts as it).
+
+    Parameters
+    ----------
+    length_m : float
+        The wire's length [m].
+    spacing_m : float
+        The largest spacing [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        The positions [m], ascending.
+    """
     n = int(np.ceil(length_m / spacing_m - 1e-9)) + 1
     return np.linspace(0.0, length_m, n)
 
@@ -200,3 +215,73 @@ class PowerField:
         return DayField(day=day, t0_s=t0_s, step_s=self.step_s,
                         times=starts if starts is not None else centres,
                         positions_m=self.positions_m, pv_mpp_w=pv, sun_elevation_deg=sun.elevation_deg)
+
+
+#: the run's random components, in the order their seeds are spawned from the scenario's
+#: seed: a component added at the end never changes the others' draws
+COMPONENTS = ("canopy", "weather", "sensors", "policy")
+
+
+def component_seeds(seed: int) -> dict[str, np.random.SeedSequence]:
+    """One independent seed per random component of a run, spawned from the scenario's seed.
+
+    ``numpy.random.SeedSequence(seed).spawn(n)`` gives the children in :data:`COMPONENTS`'
+    order (NumPy's recommended way to seed parallel streams: the children's states are
+    statistically independent).
+
+    Parameters
+    ----------
+    seed : int
+        The scenario's ``seed``.
+
+    Returns
+    -------
+    dict
+        Component name -> its :class:`numpy.random.SeedSequence`.
+    """
+    return dict(zip(COMPONENTS, np.random.SeedSequence(seed).spawn(len(COMPONENTS))))
+
+
+def power_field(scenario: Scenario, seeds: dict[str, np.random.SeedSequence] | None = None) -> PowerField:
+    """The scenario's power field, with the canopy's and the weather's seeds a run uses.
+
+    The stand is drawn with ``numpy.random.default_rng(seeds["canopy"])`` and the clouds
+    from ``seeds["weather"]``, so the field is the one the engine simulates: the same stand,
+    clouds and values, to the bit. Call :meth:`PowerField.close` when done (it saves the
+    shading bins computed).
+
+    Parameters
+    ----------
+    scenario : raccoonsim.schema.scenario.Scenario
+        The validated scenario.
+    seeds : dict, optional
+        The run's :func:`component_seeds` (default: spawned from ``scenario.seed``).
+
+    Returns
+    -------
+    PowerField
+    """
+    seeds = component_seeds(scenario.seed) if seeds is None else seeds
+    return PowerField(scenario, np.random.default_rng(seeds["canopy"]), seeds["weather"])
+
+
+def field_of_day(scenario: Scenario, day: int = 0) -> DayField:
+    """One simulated day of the scenario's power field (:func:`power_field`), its shading saved.
+
+    Parameters
+    ----------
+    scenario : raccoonsim.schema.scenario.Scenario
+        The validated scenario.
+    day : int
+        The simulated day, 0-based from the run's start.
+
+    Returns
+    -------
+    DayField
+        Available panel MPP power [W] on the day's time x wire-position grid.
+    """
+    pf = power_field(scenario)
+    try:
+        return pf.day(day)
+    finally:
+        pf.close()

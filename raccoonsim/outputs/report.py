@@ -53,8 +53,22 @@ def step_durations_s(ts: pd.DataFrame, step_s: float | None = None) -> np.ndarra
 def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFrame:
     """Energy per local day [Wh]: harvested, logic, motor, consumed (= logic + motor), net.
 
-    Each row's powers are means over its step, so a row contributes power × step; a row is
+    Each row's powers are means over its step, so a row contributes E = P dt / 3600; a row is
     counted in the local day its step starts in.
+
+    Parameters
+    ----------
+    ts : pandas.DataFrame
+        A run's ``timeseries.parquet`` (``time``, ``t_s``, ``harvested_power_w``,
+        ``load_power_w``, ``motor_power_w``).
+    step_s : float, optional
+        The grid step [s] (the last row's length; default: the median gap).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by the local day ``YYYY-MM-DD``: ``harvested_wh``, ``logic_wh``, ``motor_wh``,
+        ``consumed_wh``, ``net_wh``.
     """
     dt_h = step_durations_s(ts, step_s) / 3600.0
     day = ts["time"].dt.strftime("%Y-%m-%d")
@@ -181,7 +195,7 @@ def daily_energy_figure(daily: pd.DataFrame):
 
 
 def position_field_figure(ts: pd.DataFrame, field_day=None):
-    """Position over the first day's field (a :class:`raccoonsim.field.DayField`), or, with no
+    """Position over the first day's field (a :class:`raccoonsim.environment.field.DayField`), or, with no
     field, over the whole run coloured by ``pv_power_w``."""
     plt = _plt()
     from matplotlib.colors import LogNorm
@@ -198,9 +212,9 @@ def position_field_figure(ts: pd.DataFrame, field_day=None):
         ax.set_xlabel(f"local time [h] on {field_day.times[0]:%Y-%m-%d} ({field_day.times.tz})")
     else:
         pv = np.maximum(ts["pv_power_w"].to_numpy(dtype=float), 1e-3)
-        sc = ax.scatter(ts["time"], ts["position_m"], c=pv, s=3, cmap="magma",
-                        norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
-        fig.colorbar(sc, ax=ax, label="panel power where the robot was [W]")
+        points = ax.scatter(ts["time"], ts["position_m"], c=pv, s=3, cmap="magma",
+                            norm=LogNorm(vmin=1e-3, vmax=max(float(pv.max()), 2e-3)))
+        fig.colorbar(points, ax=ax, label="panel power where the robot was [W]")
         ax.set_xlabel(f"local time ({ts['time'].dt.tz})")
     ax.set_ylabel("position on the wire [m]")
     return fig
@@ -254,7 +268,7 @@ class FieldNote:
 def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any], field_day=None,
                 field_note: FieldNote | None = None, step_s: float | None = None) -> str:
     """The report page for one run (its time series, events, summary and, if any, its first day's field)."""
-    e = html.escape
+    esc = html.escape
     daily = daily_energy_wh(ts, step_s)
     traces = search_traces(events)
     name = str(summary.get("name", "run"))
@@ -265,18 +279,18 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
                          "(same stand, clouds and seed as the run).")
     else:
         field_caption = ("The power field could not be re-created"
-                         + (f" ({e(note.reason)})" if note.reason else "")
+                         + (f" ({esc(note.reason)})" if note.reason else "")
                          + ": the robot's position over the whole run, coloured by the panel power "
                            "where it was (pv_power_w).")
     parts = [(f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-              f"<title>raccoonsim report: {e(name)}</title><style>{CSS}</style></head><body>"),
-             f"<h1>raccoonsim report: {e(name)}</h1>",
-             f"<p>policy <b>{e(str(summary.get('policy', '?')))}</b>, {_fmt(summary.get('sim_days'))} simulated days, "
+              f"<title>raccoonsim report: {esc(name)}</title><style>{CSS}</style></head><body>"),
+             f"<h1>raccoonsim report: {esc(name)}</h1>",
+             f"<p>policy <b>{esc(str(summary.get('policy', '?')))}</b>, {_fmt(summary.get('sim_days'))} simulated days, "
              f"energy-positive: <b>{'yes' if summary.get('energy_positive') else 'NO'}</b>"
              + ("" if summary.get("complete", True) else " — <b>incomplete run</b>") + "</p>"]
 
     def section(sid: str, title: str, fig, caption: str) -> None:
-        parts.append(f"<section id=\"{sid}\"><h2>{e(title)}</h2><figure><img alt=\"{e(title)}\" "
+        parts.append(f"<section id=\"{sid}\"><h2>{esc(title)}</h2><figure><img alt=\"{esc(title)}\" "
                      f"src=\"{figure_data_uri(fig)}\"><figcaption>{caption}</figcaption></figure>")
 
     section("soc-voltage", "State of charge and battery voltage", soc_voltage_figure(ts),
@@ -302,7 +316,7 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
     parts.append("<section id=\"summary\"><h2>Summary</h2><table id=\"summary-table\">"
                  "<tr><th>key</th><th>value</th><th>unit</th></tr>")
     for k, v, u in summary_rows(summary):
-        parts.append(f"<tr><td>{e(k)}</td><td class=\"num\">{e(v)}</td><td>{e(u)}</td></tr>")
+        parts.append(f"<tr><td>{esc(k)}</td><td class=\"num\">{esc(v)}</td><td>{esc(u)}</td></tr>")
     parts.append("</table><p>Keys as in summary.json (docs/outputs.md).</p></section></body></html>\n")
     return "\n".join(parts)
 
@@ -311,28 +325,46 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
 
 
 def recreate_first_day_field(summary: dict[str, Any]):
-    """The engine's field for the run's first day, from the scenario in the provenance; (field, note)."""
+    """The run's field on its first day, from the scenario in the provenance; (field, note).
+
+    :func:`raccoonsim.environment.field.field_of_day` with the run's own seeds: the same stand,
+    clouds and values as the run simulated. On an error (an input file gone, a scenario this
+    version does not read) the field is None and the note says why.
+    """
     try:
-        from ..sim.engine import Engine
         from ..config.loading import check_input_files, scenario_from_dict
+        from ..environment.field import field_of_day
 
         prov = summary.get("provenance") or {}
         source = str(prov.get("scenario_file") or "summary.json")
-        sc = scenario_from_dict(prov["scenario"], source=source)
-        check_input_files(sc, source)
-        pf = Engine(sc).field
-        try:
-            return pf.day(0), FieldNote(True)
-        finally:
-            pf.close()
+        scenario = scenario_from_dict(prov["scenario"], source=source)
+        check_input_files(scenario, source)
+        return field_of_day(scenario, 0), FieldNote(True)
     except (ScenarioError, OSError, KeyError, TypeError, ValueError) as exc:
         return None, FieldNote(False, " ".join(str(exc).split())[:200] or type(exc).__name__)
 
 
 def write_report(run_dir: Path, out: Path | None = None, field: bool = True) -> Path:
-    """Read ``run_dir``'s outputs and write its report (default ``run_dir/report.html``).
+    """Read ``run_dir``'s outputs and write its report.
 
-    A missing directory or output file raises :class:`ScenarioError` naming it.
+    Parameters
+    ----------
+    run_dir : path
+        A finished run's directory (``summary.json``, ``timeseries.parquet``, ``events.parquet``).
+    out : path, optional
+        The HTML file (default ``run_dir/report.html``).
+    field : bool
+        Re-create the first day's power field for the position figure.
+
+    Returns
+    -------
+    pathlib.Path
+        The page written.
+
+    Raises
+    ------
+    ScenarioError
+        A missing directory or output file (named), or an unreadable one.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():

@@ -107,15 +107,31 @@ def test_resume_refuses_another_scenario_and_keeps_the_days(tmp_path, capsys):
 def test_resume_detects_a_replay_that_does_not_match(tmp_path, capsys):
     """The checkpoint's state hash is checked: a tampered state is refused, not silently joined."""
     from raccoonsim import load_scenario, run
-    from raccoonsim.sim.engine import _sha
+    from raccoonsim.sim.checkpoint import sha256_of
     from raccoonsim.outputs.writer import provenance
 
     partial = tmp_path / "o.partial"
     sc = load_scenario(DEFAULT, days=3)
     run(sc, out_dir=partial)
-    sha = _sha(provenance(sc.to_dict(), DEFAULT)["scenario"])
+    sha = sha256_of(provenance(sc.to_dict(), DEFAULT)["scenario"])
     (partial / "parts").mkdir()
     (partial / "checkpoint.json").write_text(json.dumps({"day": 1, "scenario_sha256": sha, "state_sha256": "0" * 64}))
     assert main(["run", DEFAULT, "--days", "3", "-q", "--no-plot", "--resume", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert "does not reproduce" in err and len(err.splitlines()) == 1
+
+
+def test_the_digests_are_sha256_of_sorted_json_and_see_the_state(tmp_path):
+    import hashlib
+
+    import raccoonsim
+    from raccoonsim.sim.checkpoint import sha256_of, state_digest
+
+    assert sha256_of({"b": 1, "a": [2.5, None]}) == hashlib.sha256(b'{"a": [2.5, null], "b": 1}').hexdigest()
+    assert sha256_of({"p": tmp_path}) == hashlib.sha256(f'{{"p": "{tmp_path}"}}'.encode()).hexdigest()
+    res = raccoonsim.run(raccoonsim.load_scenario(DEFAULT, days=0.5))
+    bus = res.bus
+    d = state_digest(bus, [])
+    assert d == state_digest(bus, []) and d != state_digest(bus, [{}])  # the events' count counts
+    bus.sensor.rng.random()  # the sensor's generator drawn once more: another state
+    assert state_digest(bus, []) != d
