@@ -26,14 +26,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import raccoonsim  # noqa: E402
-from raccoonsim import canopy as canopy_mod  # noqa: E402
-from raccoonsim.sim.engine import Engine  # noqa: E402
+from raccoonsim.environment import canopy as canopy_mod  # noqa: E402
+from raccoonsim.environment.field import power_field  # noqa: E402
 
 
 def sun_directions(days: int) -> tuple[list[np.ndarray], list[np.ndarray], canopy_mod.ShadingTable]:
     """Per day, the lit steps' sun azimuths and elevations [deg], and the run's table."""
     sc = raccoonsim.load_scenario(ROOT / "scenarios" / "crystal-cove-28d.yaml", days=days)
-    field = Engine(sc).field
+    field = power_field(sc)
     az, el = [], []
     for d in range(field.n_days()):
         if d not in field._chunk:

@@ -26,8 +26,6 @@ and P_cap is raised.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ..hardware import battery as bat
@@ -37,8 +35,6 @@ from .motion import Motion
 from .recorder import RowSums
 from .stepwise import EPS_S
 
-if TYPE_CHECKING:
-    from .bus import PowerBus
 
 
 class Deferred:
@@ -52,7 +48,8 @@ class Deferred:
     #: [s] how long the step-by-step path runs before the bound is tried again on a low pack
     RETRY_S = 600.0
 
-    def __init__(self, bus: PowerBus):
+    def __init__(self, bus):
+        """``bus``: the :class:`raccoonsim.power.bus.PowerBus` whose state this integrates."""
         self.bus = bus
         self.active = False
         self.t0_s = 0.0  # integrated up to here

@@ -14,15 +14,11 @@ by the step-by-step path.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ..hardware.stretch import probe, run_stretch
 from .stepwise import EPS_S
 
-if TYPE_CHECKING:
-    from .bus import PowerBus
 
 
 @dataclass
@@ -45,7 +41,8 @@ class LookAhead:
     #: fewest rows worth a stretch
     MIN_ROWS = 8
 
-    def __init__(self, bus: PowerBus):
+    def __init__(self, bus):
+        """``bus``: the :class:`raccoonsim.power.bus.PowerBus` whose state this integrates."""
         self.bus = bus
         self._rows: _Rows | None = None
         self.rows_integrated = 0  # grid rows integrated by stretches (for the benchmarks)

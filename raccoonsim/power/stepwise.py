@@ -15,13 +15,9 @@ on the same pieces, to round-off: ``tests/power/test_integrators.py`` checks it.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from ..hardware import battery as bat
 from .chain import back_off
 
-if TYPE_CHECKING:
-    from .bus import PowerBus
 
 EPS_S = 1e-6  # [s] event-time round-off; simulated times stay below 3.2e8 s (ulp 6e-8 s)
 
@@ -30,7 +26,8 @@ class Stepwise:
     """Integrates the bus's state piece by piece; hands over to the look-ahead and the deferred
     integrators where they can take over (and the bus allows them)."""
 
-    def __init__(self, bus: PowerBus):
+    def __init__(self, bus):
+        """``bus``: the :class:`raccoonsim.power.bus.PowerBus` whose state this integrates."""
         self.bus = bus
 
     def battery_step(self, charge_w: float, logic_w: float, motor_w: float, dt_s: float):
