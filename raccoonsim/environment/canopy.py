@@ -1,15 +1,13 @@
-"""The tree canopy over the wire: a raster of crowns, beam transmittance and sky view.
+"""The shade of the tree canopy on the wire: beam transmittance, sky view and the shading table.
 
 Coordinates: x east, y north, z up, metres; the origin is the ground point under anchor A.
 The wire runs from A along ``wire.azimuth_deg``; position ``s`` (metres along the wire) is
-the point of :class:`raccoonsim.wire.WireGeometry` at arc length ``s`` (a straight line, or
-a catenary when the wire sags).
+the point of :class:`raccoonsim.hardware.wire.WireGeometry` at arc length ``s`` (a straight
+line, or a catenary when the wire sags).
 
 Canopy raster
-    Two rasters on the same grid: crown top height and crown base height per cell
-    (``top <= base`` means no foliage). Synthetic stands place ``n_trees`` ellipsoidal
-    crowns at random (seeded) around the wire; where crowns overlap the column between the
-    lowest base and the highest top counts as foliage (a slight overestimate, documented).
+    Crown top and base heights on a grid, from a synthetic stand or a canopy height model:
+    :mod:`raccoonsim.environment.canopy_raster` (its names are re-exported here).
 
 Beam transmittance (Beer-Lambert, Monsi & Saeki 1953; Campbell & Norman 1998, ch. 15)
     T(s, sun) = exp(-G * LAD * L(s, sun))
@@ -54,62 +52,19 @@ import numpy as np
 import pandas as pd
 
 from ..cache import cache_dir
-from ..errors import ScenarioError
-from ..schema.scenario import Canopy, Wire
 from ..hardware.wire import WireGeometry
+from ..schema.scenario import Canopy, Wire
+from .canopy_raster import (CanopyRaster, HeightModel, canopy_for_scenario, check_wire_on_raster,  # noqa: F401
+                            load_height_model, raster_from_height_model, read_height_model, synthetic_canopy)
 
 #: Bump when the ray marching changes, so cached tables from older code are not reused.
 SHADING_ALGORITHM_VERSION = 2
 
 
-@dataclass(frozen=True)
-class CanopyRaster:
-    """Crown top and base heights on a regular grid; cell (i, j) spans y0+i*c .. , x0+j*c .."""
-
-    x0_m: float
-    y0_m: float
-    cell_size_m: float
-    top_m: np.ndarray  # (ny, nx)
-    base_m: np.ndarray  # (ny, nx)
-    leaf_area_density_m2_m3: float
-    extinction_coefficient: float
-    lad_m2_m3: np.ndarray | None = None  # (ny, nx) per-cell LAD; None: leaf_area_density_m2_m3 everywhere
-    opaque_top_m: np.ndarray | None = None  # (ny, nx) opaque (trunk) from the ground to this height; 0: none
-
-    @property
-    def max_top_m(self) -> float:
-        tops = [float(self.top_m.max()) if self.top_m.size else 0.0]
-        if self.opaque_top_m is not None and self.opaque_top_m.size:
-            tops.append(float(self.opaque_top_m.max()))
-        return max(tops)
-
-    def lad_grid(self) -> np.ndarray:
-        if self.lad_m2_m3 is not None:
-            return self.lad_m2_m3
-        return np.full(self.top_m.shape, float(self.leaf_area_density_m2_m3))
-
-    def leaf_area_index(self) -> float:
-        """Leaf area per ground area over the raster: sum(LAD * crown depth) / n_cells."""
-        depth = np.maximum(self.top_m - self.base_m, 0.0)
-        return float((self.lad_grid() * depth).sum() / max(depth.size, 1))
-
-    def digest(self) -> str:
-        """A hash of everything the beam transmittance depends on."""
-        h = hashlib.sha256()
-        for v in (self.x0_m, self.y0_m, self.cell_size_m, self.extinction_coefficient):
-            h.update(np.float64(v).tobytes())
-        for a in (self.top_m, self.base_m, self.lad_grid(),
-                  self.opaque_top_m if self.opaque_top_m is not None else np.zeros(0)):
-            a = np.ascontiguousarray(a, dtype=np.float64)
-            h.update(str(a.shape).encode())
-            h.update(a.tobytes())
-        return h.hexdigest()
-
-
 def wire_slope_rad(wire: Wire) -> float:
     """Slope of the chord from A to B: atan((h_b - h_a) / span) (the wire's own slope varies if it sags)."""
-    g = WireGeometry.from_wire(wire)
-    return float(np.arctan2(wire.height_b_m - wire.height_a_m, g.span_m))
+    geometry = WireGeometry.from_wire(wire)
+    return float(np.arctan2(wire.height_b_m - wire.height_a_m, geometry.span_m))
 
 
 def wire_points_xyz(wire: Wire, positions_m: np.ndarray) -> np.ndarray:
@@ -117,206 +72,33 @@ def wire_points_xyz(wire: Wire, positions_m: np.ndarray) -> np.ndarray:
     return WireGeometry.from_wire(wire).points_xyz(np.asarray(positions_m, dtype=float))
 
 
-def synthetic_canopy(params: Canopy, wire: Wire, rng: np.random.Generator) -> CanopyRaster:
-    """A stand of ``n_trees`` ellipsoidal crowns around the wire, drawn from ``rng``.
-
-    Trees stand uniformly in a band ``lateral_extent_m`` either side of the wire's line and
-    from ``margin_m`` before A to ``margin_m`` past B; heights and crown radii are uniform
-    in their ranges; the crown is an ellipsoid of horizontal radius r and vertical
-    half-depth ``crown_depth_fraction * H / 2`` whose top is the tree top H.
-    """
-    n = params.n_trees
-    length_h = WireGeometry.from_wire(wire).span_m
-    along = rng.uniform(-params.margin_m, length_h + params.margin_m, n)
-    lateral = rng.uniform(-params.lateral_extent_m, params.lateral_extent_m, n)
-    height = rng.uniform(params.tree_height_min_m, params.tree_height_max_m, n)
-    radius = rng.uniform(params.crown_radius_min_m, params.crown_radius_max_m, n)
-    half_depth = params.crown_depth_fraction * height / 2.0
-    centre_z = height - half_depth
-
-    az = np.radians(wire.azimuth_deg)
-    ux, uy = np.sin(az), np.cos(az)  # along the wire
-    vx, vy = np.cos(az), -np.sin(az)  # to its right
-    cx = along * ux + lateral * vx
-    cy = along * uy + lateral * vy
-
-    pad = params.margin_m + params.lateral_extent_m + params.crown_radius_max_m
-    ends_x = np.array([0.0, length_h * ux])
-    ends_y = np.array([0.0, length_h * uy])
-    c = params.cell_size_m
-    x0, x1 = ends_x.min() - pad, ends_x.max() + pad
-    y0, y1 = ends_y.min() - pad, ends_y.max() + pad
-    nx, ny = int(np.ceil((x1 - x0) / c)), int(np.ceil((y1 - y0) / c))
-    xs = x0 + (np.arange(nx) + 0.5) * c
-    ys = y0 + (np.arange(ny) + 0.5) * c
-
-    # drawn after the stand so that the spread never moves a tree
-    lad_tree = params.leaf_area_density_m2_m3 * rng.uniform(1.0 - params.leaf_area_density_spread,
-                                                           1.0 + params.leaf_area_density_spread, n)
-    top = np.zeros((ny, nx))
-    base = np.full((ny, nx), np.inf)
-    lad = np.zeros((ny, nx))
-    trunk = np.zeros((ny, nx))
-    r_trunk = params.trunk_diameter_m / 2.0
-    for k in range(n):  # a loop over trees, each step vectorised over the raster
-        dist2 = (xs[None, :] - cx[k]) ** 2 + (ys[:, None] - cy[k]) ** 2
-        d2 = dist2 / radius[k] ** 2
-        inside = d2 < 1.0
-        h = half_depth[k] * np.sqrt(np.where(inside, 1.0 - d2, 0.0))
-        top = np.where(inside, np.maximum(top, centre_z[k] + h), top)
-        base = np.where(inside, np.minimum(base, centre_z[k] - h), base)
-        lad = np.where(inside, np.maximum(lad, lad_tree[k]), lad)
-        if r_trunk > 0:
-            # the trunk: cells within its radius, and always the cell holding its centre
-            stem = dist2 <= r_trunk ** 2
-            i, j = int((cy[k] - y0) // c), int((cx[k] - x0) // c)
-            if 0 <= i < ny and 0 <= j < nx:
-                stem[i, j] = True
-            trunk = np.where(stem, np.maximum(trunk, centre_z[k]), trunk)
-    base = np.where(np.isfinite(base), base, 0.0)
-    return CanopyRaster(x0_m=float(x0), y0_m=float(y0), cell_size_m=c, top_m=top, base_m=base,
-                        leaf_area_density_m2_m3=params.leaf_area_density_m2_m3,
-                        extinction_coefficient=params.extinction_coefficient,
-                        lad_m2_m3=lad if params.leaf_area_density_spread > 0 else None,
-                        opaque_top_m=trunk if r_trunk > 0 else None)
-
-
-def _with_leaf_area_index(raster: CanopyRaster, lai: float | None) -> CanopyRaster:
-    """The raster with its LAD scaled so that its leaf area index is ``lai`` (None: unchanged)."""
-    if lai is None:
-        return raster
-    now = raster.leaf_area_index()
-    if now <= 0:
-        return raster
-    scale = lai / now
-    lad = raster.lad_m2_m3 * scale if raster.lad_m2_m3 is not None else None
-    return CanopyRaster(raster.x0_m, raster.y0_m, raster.cell_size_m, raster.top_m, raster.base_m,
-                        raster.leaf_area_density_m2_m3 * scale, raster.extinction_coefficient, lad,
-                        raster.opaque_top_m)
-
-
-# ---- canopy height models from files ----------------------------------------------------------
-@dataclass(frozen=True)
-class HeightModel:
-    """A canopy height model as read: heights [m], rows north to south, and its grid."""
-
-    height_m: np.ndarray  # (ny, nx), row 0 is the northern edge
-    cell_size_m: float
-    west_m: float  # x of the western edge
-    north_m: float  # y of the northern edge
-
-    @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        ny, nx = self.height_m.shape
-        return (self.west_m, self.north_m - ny * self.cell_size_m, self.west_m + nx * self.cell_size_m,
-                self.north_m)
-
-
-def read_height_model(path: str | Path) -> HeightModel:
-    """Read a GeoTIFF (with rasterio) or a ``.npy`` with a ``.yaml`` sidecar. Raises ValueError."""
-    path = Path(path)
-    if path.suffix.lower() == ".npy":
-        import yaml
-
-        side = path.with_suffix(".yaml")
-        if not side.is_file():
-            raise ValueError(f"a .npy canopy needs {side.name} beside it (cell_size_m, origin_xy_m)")
-        meta = yaml.safe_load(side.read_text()) or {}
-        try:
-            cell = float(meta["cell_size_m"])
-            west, north = (float(v) for v in meta["origin_xy_m"])
-        except (KeyError, TypeError, ValueError):
-            raise ValueError(f"{side.name} must give cell_size_m and origin_xy_m: [x_west, y_north]") from None
-        arr = np.load(path, allow_pickle=False)
-    else:
-        import rasterio
-
-        with rasterio.open(path) as src:
-            t = src.transform
-            if t.b != 0 or t.d != 0:
-                raise ValueError("rotated rasters are not supported")
-            if t.e >= 0:
-                raise ValueError("the raster must be north-up (negative y pixel size)")
-            if abs(abs(t.a) - abs(t.e)) > 1e-6 * abs(t.a):
-                raise ValueError(f"cells must be square (got {t.a:g} x {-t.e:g})")
-            if src.crs is not None and src.crs.is_geographic:
-                raise ValueError("the raster is in degrees; reproject it to a metric CRS (e.g. UTM)")
-            band = src.read(1, masked=True)
-            arr = np.ma.filled(band.astype(float), 0.0)
-            cell, west, north = float(t.a), float(t.c), float(t.f)
-    arr = np.asarray(arr, dtype=float)
-    if arr.ndim != 2 or min(arr.shape) < 2:
-        raise ValueError(f"expected a 2-D height raster, got shape {arr.shape}")
-    if not np.isfinite(cell) or cell <= 0:
-        raise ValueError("the cell size must be positive")
-    arr = np.where(np.isfinite(arr), arr, 0.0)
-    if arr.max() > 150:
-        raise ValueError(f"heights up to {arr.max():g} m: is the raster a canopy height model in metres?")
-    return HeightModel(height_m=arr, cell_size_m=cell, west_m=west, north_m=north)
-
-
-def raster_from_height_model(chm: HeightModel, params: Canopy, anchor_a_xy_m: tuple[float, float]) -> CanopyRaster:
-    """Crowns from a canopy height model, in coordinates whose origin is under anchor A.
-
-    Each cell at least ``min_height_m`` tall holds foliage from ``(1 - crown_depth_fraction)``
-    times its height up to its height (a CHM sees only the top of the canopy).
-    """
-    top = np.flipud(chm.height_m)  # row 0 south, as CanopyRaster wants
-    leafy = top >= params.min_height_m
-    base = np.where(leafy, top * (1.0 - params.crown_depth_fraction), 0.0)
-    top = np.where(leafy, top, 0.0)
-    ny = top.shape[0]
-    south = chm.north_m - ny * chm.cell_size_m
-    return CanopyRaster(x0_m=chm.west_m - anchor_a_xy_m[0], y0_m=south - anchor_a_xy_m[1],
-                        cell_size_m=chm.cell_size_m, top_m=top, base_m=base,
-                        leaf_area_density_m2_m3=params.leaf_area_density_m2_m3,
-                        extinction_coefficient=params.extinction_coefficient)
-
-
-def load_height_model(path: str | Path | None) -> HeightModel:
-    """Read ``canopy.path``, or a one-line :class:`ScenarioError` naming it."""
-    if not path or not Path(path).is_file():
-        raise ScenarioError(str(path), "canopy.path", "no such canopy height model")
-    try:
-        return read_height_model(path)
-    except Exception as exc:  # rasterio and numpy raise many types for a bad file
-        msg = " ".join(str(exc).split()) or exc.__class__.__name__
-        raise ScenarioError(str(path), "canopy.path", f"cannot read the canopy height model: {msg}") from None
-
-
-def check_wire_on_raster(chm: HeightModel, wire: Wire, path: str) -> None:
-    """Both anchors must lie inside the raster's extent."""
-    x0, y0, x1, y1 = chm.bounds
-    for key in ("anchor_a_xy_m", "anchor_b_xy_m"):
-        x, y = getattr(wire, key)
-        if not (x0 <= x <= x1 and y0 <= y <= y1):
-            raise ScenarioError(path, f"wire.{key}", f"({x:.2f}, {y:.2f}) lies outside the raster's extent "
-                                                      f"x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}")
-
-
-def canopy_for_scenario(params: Canopy, wire: Wire, rng: np.random.Generator) -> CanopyRaster | None:
-    """The scenario's canopy raster (None for open sky), its LAD set by the leaf area index if given."""
-    if params.source == "none":
-        return None
-    if params.source == "synthetic":
-        raster = synthetic_canopy(params, wire, rng)
-    else:
-        chm = load_height_model(params.path)
-        check_wire_on_raster(chm, wire, str(params.path))
-        raster = raster_from_height_model(chm, params, wire.anchor_a_xy_m)
-    return _with_leaf_area_index(raster, params.leaf_area_index)
-
-
 # ---- seasons ---------------------------------------------------------------------------------
-def _doy(month_day: str) -> float:
+def _day_of_year(month_day: str) -> float:
+    """The day of the year of an ``MM-DD`` date (in a common year)."""
     return float(pd.Timestamp(f"2001-{month_day}").dayofyear)
 
 
 def leaf_factor(day_of_year: float, params: Canopy) -> float:
-    """Fraction of the leaf-on optical depth on ``day_of_year`` (1 evergreen; see module doc)."""
+    """Fraction of the leaf-on optical depth on ``day_of_year`` (see the module doc).
+
+    Half-cosine ramps f = 0.5 - 0.5 cos(pi x), x the progress 0..1 through leaf fall (f from 1
+    down to ``leaf_off_fraction``) and through leaf out (back up to 1).
+
+    Parameters
+    ----------
+    day_of_year : float
+        Day of the year (1 = 1 January).
+    params : Canopy
+        ``leaf_habit``, the four ``MM-DD`` dates and ``leaf_off_fraction``.
+
+    Returns
+    -------
+    float
+        f [-]: 1 in full leaf and for evergreen crowns.
+    """
     if params.leaf_habit == "evergreen":
         return 1.0
-    off = params.leaf_off_fraction
+    bare_fraction = params.leaf_off_fraction
 
     def ramp(d: float, start: float, end: float) -> float | None:
         """Progress 0..1 through [start, end] (dates may wrap the year), None outside."""
@@ -327,20 +109,21 @@ def leaf_factor(day_of_year: float, params: Canopy) -> float:
         return 0.5 - 0.5 * np.cos(np.pi * into / length)
 
     d = float(day_of_year)
-    fs, fe = _doy(params.leaf_fall_start), _doy(params.leaf_fall_end)
-    os_, oe = _doy(params.leaf_out_start), _doy(params.leaf_out_end)
-    fall = ramp(d, fs, fe)
+    fall_start, fall_end = _day_of_year(params.leaf_fall_start), _day_of_year(params.leaf_fall_end)
+    out_start, out_end = _day_of_year(params.leaf_out_start), _day_of_year(params.leaf_out_end)
+    fall = ramp(d, fall_start, fall_end)
     if fall is not None:
-        return float(1.0 - (1.0 - off) * fall)
-    out = ramp(d, os_, oe)
-    if out is not None:
-        return float(off + (1.0 - off) * out)
+        return float(1.0 - (1.0 - bare_fraction) * fall)
+    leaf_out = ramp(d, out_start, out_end)
+    if leaf_out is not None:
+        return float(bare_fraction + (1.0 - bare_fraction) * leaf_out)
     # between the ramps: bare from leaf-fall end to leaf-out start, else in leaf
-    bare = (d - fe) % 365.0 < (os_ - fe) % 365.0
-    return float(off if bare else 1.0)
+    bare = (d - fall_end) % 365.0 < (out_start - fall_end) % 365.0
+    return float(bare_fraction if bare else 1.0)
 
 
 def _directions(azimuth_deg: np.ndarray, elevation_deg: np.ndarray) -> np.ndarray:
+    """Unit vectors (cos el sin az, cos el cos az, sin el) toward each direction, (n, 3)."""
     az = np.radians(np.asarray(azimuth_deg, dtype=float))
     el = np.radians(np.asarray(elevation_deg, dtype=float))
     return np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
@@ -355,16 +138,16 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
     the raster (beyond it: open sky).
     """
     pts = np.asarray(points_xyz, dtype=float)
-    d = _directions(np.atleast_1d(azimuth_deg), np.atleast_1d(elevation_deg))  # (nd, 3)
-    nd = d.shape[0]
-    path = np.zeros((nd, pts.shape[0]))
-    lad_path = np.zeros((nd, pts.shape[0]))
-    blocked = np.zeros((nd, pts.shape[0]), dtype=bool)
+    d = _directions(np.atleast_1d(azimuth_deg), np.atleast_1d(elevation_deg))  # (n_dirs, 3)
+    n_dirs = d.shape[0]
+    path = np.zeros((n_dirs, pts.shape[0]))
+    lad_path = np.zeros((n_dirs, pts.shape[0]))
+    blocked = np.zeros((n_dirs, pts.shape[0]), dtype=bool)
     if raster.top_m.size == 0 or raster.max_top_m <= 0:
         return path, lad_path, blocked
     ny, nx = raster.top_m.shape
     c = raster.cell_size_m
-    dt = 0.5 * c
+    dt = 0.5 * c  # the marching step [m]
     extent = np.hypot(nx * c, ny * c)
     zmax = raster.max_top_m
     lad = raster.lad_grid()
@@ -379,9 +162,9 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
 
     base_flat, top_flat, lad_flat = ring(raster.base_m, np.inf), ring(raster.top_m, -np.inf), ring(lad, 0.0)
     opaque_flat = ring(opaque, -np.inf) if opaque is not None else None
-    x_lo, y_lo = raster.x0_m, raster.y0_m
-    x_hi, y_hi = x_lo + nx * c, y_lo + ny * c
-    for i in range(nd):  # one direction at a time keeps memory at n_points x n_samples
+    x_min, y_min = raster.x0_m, raster.y0_m
+    x_max, y_max = x_min + nx * c, y_min + ny * c
+    for i in range(n_dirs):  # one direction at a time keeps memory at n_points x n_samples
         dz = d[i, 2]
         if dz <= 1e-9:
             t_max = extent
@@ -391,11 +174,11 @@ def _march(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_deg: np.ndarray
         # open sky), plus two samples against round-off; the sums lose only trailing zeros
         # (numpy's pairwise summation may then round the LAD integral an ulp differently)
         t_out = np.full(pts.shape[0], np.inf)
-        for k, lo_k, hi_k in ((0, x_lo, x_hi), (1, y_lo, y_hi)):
+        for k, edge_min, edge_max in ((0, x_min, x_max), (1, y_min, y_max)):
             if d[i, k] > 1e-12:
-                t_out = np.minimum(t_out, (hi_k - pts[:, k]) / d[i, k])
+                t_out = np.minimum(t_out, (edge_max - pts[:, k]) / d[i, k])
             elif d[i, k] < -1e-12:
-                t_out = np.minimum(t_out, (lo_k - pts[:, k]) / d[i, k])
+                t_out = np.minimum(t_out, (edge_min - pts[:, k]) / d[i, k])
         t_max = min(t_max, max(0.0, float(t_out.max())) + 2.0 * dt)
         n = int(np.ceil(t_max / dt))
         if n == 0:
@@ -421,8 +204,22 @@ def foliage_path_length_m(raster: CanopyRaster, points_xyz: np.ndarray, azimuth_
                           elevation_deg: np.ndarray) -> np.ndarray:
     """Path length [m] inside foliage of rays from each point toward each direction.
 
-    Returns an array (n_directions, n_points). Rays march in steps of half a cell until they
-    rise above the highest crown or leave the raster (beyond it: open sky).
+    Rays march in steps of half a cell until they rise above the highest crown or leave the
+    raster (beyond it: open sky).
+
+    Parameters
+    ----------
+    raster : CanopyRaster
+        The crowns.
+    points_xyz : numpy.ndarray
+        (n_points, 3) ray origins [m].
+    azimuth_deg, elevation_deg : numpy.ndarray
+        The directions [deg] (azimuth clockwise from north).
+
+    Returns
+    -------
+    numpy.ndarray
+        L [m], (n_directions, n_points).
     """
     return _march(raster, points_xyz, azimuth_deg, elevation_deg)[0]
 
@@ -431,7 +228,21 @@ def beam_transmittance(raster: CanopyRaster | None, points_xyz: np.ndarray, azim
                        elevation_deg: np.ndarray) -> np.ndarray:
     """Beer-Lambert beam transmittance T = exp(-G * integral of LAD dl), zero through a trunk.
 
-    Shape (n_directions, n_points); leaf-on.
+    Monsi & Saeki (1953); Campbell & Norman (1998), ch. 15. Leaf-on.
+
+    Parameters
+    ----------
+    raster : CanopyRaster or None
+        The crowns (None: open sky, T = 1).
+    points_xyz : numpy.ndarray
+        (n_points, 3) wire points [m].
+    azimuth_deg, elevation_deg : numpy.ndarray
+        The directions toward the sun [deg].
+
+    Returns
+    -------
+    numpy.ndarray
+        T [-], (n_directions, n_points).
     """
     az = np.atleast_1d(azimuth_deg)
     if raster is None:
@@ -448,6 +259,7 @@ def _seasonal(t_leaf_on: np.ndarray, leaf_factor: float) -> np.ndarray:
 
 
 def _hemisphere(n_zenith: int, n_azimuth: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cosine-weighted stratified directions (azimuth, elevation) [deg]: sin^2(theta_i) = (i + 1/2) / n_zenith."""
     i = np.arange(n_zenith)
     theta = np.arcsin(np.sqrt((i + 0.5) / n_zenith))
     el = 90.0 - np.degrees(theta)
@@ -466,14 +278,32 @@ class SkyView:
     horizon_t: np.ndarray  # (n_azimuth, n_points), 3 deg above the horizon
 
     def fraction(self, leaf_factor: float = 1.0) -> np.ndarray:
+        """Sky view fraction SVF [-] per point with leaf factor ``leaf_factor``."""
         return _seasonal(self.hemisphere_t, leaf_factor).mean(axis=0)
 
     def horizon(self, leaf_factor: float = 1.0) -> np.ndarray:
+        """Mean transmittance [-] toward the horizon band per point with leaf factor ``leaf_factor``."""
         return _seasonal(self.horizon_t, leaf_factor).mean(axis=0)
 
 
 def sky_view(raster: CanopyRaster | None, points_xyz: np.ndarray, n_zenith: int = 8,
              n_azimuth: int = 24) -> SkyView:
+    """Leaf-on transmittance toward the sky-view directions and a ring 3 deg above the horizon.
+
+    Parameters
+    ----------
+    raster : CanopyRaster or None
+        The crowns (None: open sky).
+    points_xyz : numpy.ndarray
+        (n_points, 3) wire points [m].
+    n_zenith, n_azimuth : int
+        Rings and directions per ring of the cosine-weighted hemisphere.
+
+    Returns
+    -------
+    SkyView
+        The transmittances, to be averaged with a leaf factor.
+    """
     az, el = _hemisphere(n_zenith, n_azimuth)
     ring = np.arange(36) * 10.0
     return SkyView(hemisphere_t=beam_transmittance(raster, points_xyz, az, el),
@@ -487,6 +317,22 @@ def sky_view_fraction(raster: CanopyRaster | None, points_xyz: np.ndarray, n_zen
     Stratified cosine-weighted sampling: sin^2(theta_i) = (i + 1/2) / n_zenith, azimuths
     evenly spaced (offset by half a step on alternate rings); all samples weigh the same.
     Open sky gives exactly 1.
+
+    SVF = (1/pi) * integral over the hemisphere of T(dir) cos(theta) dOmega.
+
+    Parameters
+    ----------
+    raster : CanopyRaster or None
+        The crowns (None: open sky).
+    points_xyz : numpy.ndarray
+        (n_points, 3) wire points [m].
+    n_zenith, n_azimuth : int
+        Rings and directions per ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        SVF [-] per point, leaf-on.
     """
     n_pts = np.asarray(points_xyz).shape[0]
     if raster is None:
@@ -561,6 +407,7 @@ class ShadingTable:
         self.bins_loaded = self._merge_cache()
 
     def key(self) -> str:
+        """:func:`table_key` of this table."""
         return table_key(self.raster, self.points_xyz, self.az_step_deg, self.el_step_deg)
 
     @classmethod
@@ -573,6 +420,7 @@ class ShadingTable:
         return cls(raster, points_xyz, cache_path=where / f"shading-{key}.npz")
 
     def _merge_cache(self) -> int:
+        """Take the bins the cache file holds and this table lacks; returns how many."""
         if self.cache_path is None or not self.cache_path.is_file():
             return 0
         try:
@@ -605,9 +453,11 @@ class ShadingTable:
 
     @property
     def bins_computed(self) -> int:
+        """Bins filled so far (computed or read from the cache)."""
         return int(self._done.sum())
 
     def _fill(self, ia: np.ndarray, ie: np.ndarray) -> None:
+        """Compute the bins (azimuth index, elevation index) not yet filled."""
         need = ~self._done[ia, ie]
         if not need.any():
             return
