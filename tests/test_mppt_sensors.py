@@ -270,7 +270,7 @@ def test_mppt_params_ideal_and_po():
                                [0.04 * eta[0], 2.0 * eta[-1]], rtol=1e-12)
     # cached: a second scenario with the same tracker and panel costs nothing
     assert mppt.MpptParams.from_scenario(Mppt(), Panel()) == po
-    assert mppt._po_characteristics_cached.cache_info().hits >= 1
+    assert mppt.po_characteristics_cached.cache_info().hits >= 1
 
 
 # ---- INA219 ---------------------------------------------------------------------------------------
@@ -398,27 +398,27 @@ def test_po_characteristics_are_cached_on_disk(tmp_path, monkeypatch):
 
     monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
     args = ("Lumeta_LEF028B", 2.0, 0.05, 0.002, (20.0, 1000.0), 25.0)
-    mppt._po_characteristics_cached.cache_clear()
-    first = mppt._po_characteristics_cached(*args)
+    mppt.po_characteristics_cached.cache_clear()
+    first = mppt.po_characteristics_cached(*args)
     files = list(tmp_path.glob("po-*.npz"))
     assert len(files) == 1
     # a new process (no memo) reads the file and simulates nothing
-    mppt._po_characteristics_cached.cache_clear()
+    mppt.po_characteristics_cached.cache_clear()
 
     def boom(*a, **k):
         raise AssertionError("simulated again")
 
     monkeypatch.setattr(mppt, "po_characteristics", boom)
-    again = mppt._po_characteristics_cached(*args)
+    again = mppt.po_characteristics_cached(*args)
     np.testing.assert_array_equal(again.tracking_efficiency, first.tracking_efficiency)
     assert again.settling_s == first.settling_s and again.step_v == 0.05
     # a damaged file is only a lost speed-up: simulated again, and rewritten
     monkeypatch.undo()
     monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
     files[0].write_bytes(b"not an npz")
-    mppt._po_characteristics_cached.cache_clear()
-    assert mppt._po_characteristics_cached(*args).settling_s == first.settling_s
-    mppt._po_characteristics_cached.cache_clear()
+    mppt.po_characteristics_cached.cache_clear()
+    assert mppt.po_characteristics_cached(*args).settling_s == first.settling_s
+    mppt.po_characteristics_cached.cache_clear()
 
 
 def test_shunt_loss_is_i_squared_r():
