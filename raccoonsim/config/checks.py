@@ -41,7 +41,7 @@ LOOP_KEYS = ("pid_kp", "pid_ki", "pid_kd", "pid_period_s", "motor_inertia_kg_m2"
 
 
 class _ConstantSlope:
-    """A wire of one slope everywhere (what :func:`raccoonsim.motor.move_profile` reads of a wire)."""
+    """A wire of one slope everywhere (what :func:`raccoonsim.hardware.motor.move_profile` reads of a wire)."""
 
     def __init__(self, slope_rad: float):
         self.slope_rad = slope_rad
@@ -53,7 +53,7 @@ class _ConstantSlope:
 def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
     """The speed PID must start the robot from rest and settle at the cruise speed.
 
-    The run simulates each start-up (:func:`raccoonsim.motor.move_profile`) when the robot
+    The run simulates each start-up (:func:`raccoonsim.hardware.motor.move_profile`) when the robot
     first moves from a slope; here the same start-ups, on the level and on the wire's steepest
     climb and descent, both ways, so that gains that cannot do it fail before the run.
     """

@@ -93,7 +93,7 @@ class ShadeMap(PolicyBase):
     sensor noise in deep shade, not worth a search) first reads the two neighbouring plan positions
     (:meth:`_probe`: the shade may have moved a step since the map's reading) and, if the reading
     where that leaves it still misses, falls back to the paper's search
-    (:meth:`raccoonsim.sts.PaperSTS.search`, the re-initialised step; its readings join the map);
+    (:meth:`raccoonsim.control.sts.PaperSTS.search`, the re-initialised step; its readings join the map);
     after it, and after a reading above the prediction by as much, replan. While it holds, a sunlit
     reading whose ratio to the ceiling has fallen ``map_probe_drop`` below the best since its last
     move (the fleck moving on, which a stale map may not know) reads the neighbouring plan positions

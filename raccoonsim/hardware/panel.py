@@ -21,7 +21,24 @@ from ..schema.scenario import Panel
 
 
 def cell_temperature_c(poa_global_w_m2: np.ndarray, air_temperature_c, wind_speed_m_s) -> np.ndarray:
-    """Faiman cell temperature: T_cell = T_air + E / (u0 + u1 * wind), u0 = 25, u1 = 6.84."""
+    """Faiman cell temperature: T_cell = T_air + E / (u0 + u1 * wind), u0 = 25, u1 = 6.84.
+
+    Faiman (2008), doi:10.1002/pip.813, through ``pvlib.temperature.faiman``.
+
+    Parameters
+    ----------
+    poa_global_w_m2 : numpy.ndarray
+        E, the irradiance on the panel [W/m2].
+    air_temperature_c : array-like
+        T_air [degC].
+    wind_speed_m_s : array-like
+        Wind speed [m/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        T_cell [degC].
+    """
     return np.asarray(pvlib.temperature.faiman(poa_global_w_m2, air_temperature_c, wind_speed_m_s), dtype=float)
 
 
@@ -40,38 +57,61 @@ def pvwatts_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, p
               gamma_per_c: float, out: np.ndarray) -> np.ndarray:
     """:func:`pv_dc_power_w` written into ``out``, overwriting ``cell_temperature_c``: pvlib's
     ``pvwatts_dc`` expression, E 0.001 P_stc (1 + gamma (T_cell - 25)), in its order, never negative."""
-    f = np.subtract(cell_temperature_c, 25.0, out=cell_temperature_c)
-    np.multiply(gamma_per_c, f, out=f)
-    np.add(1, f, out=f)
+    factor = np.subtract(cell_temperature_c, 25.0, out=cell_temperature_c)
+    np.multiply(gamma_per_c, factor, out=factor)
+    np.add(1, factor, out=factor)
     np.multiply(poa_irradiance_w_m2, 0.001, out=out)
     np.multiply(out, peak_power_w, out=out)
-    np.multiply(out, f, out=out)
+    np.multiply(out, factor, out=out)
     return np.maximum(out, 0.0, out=out)
 
 
 def pv_dc_power_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
                   gamma_per_c: float) -> np.ndarray:
-    """PVWatts MPP power: P = P_stc * E / 1000 * (1 + gamma * (T_cell - 25)), never negative."""
-    p = pvlib.pvsystem.pvwatts_dc(poa_irradiance_w_m2, cell_temperature_c, peak_power_w, gamma_per_c)
-    return np.maximum(np.asarray(p, dtype=float), 0.0)
+    """PVWatts MPP power: P = P_stc * E / 1000 * (1 + gamma * (T_cell - 25)), never negative.
+
+    Dobos (2014), NREL/TP-6A20-62641, through ``pvlib.pvsystem.pvwatts_dc``.
+
+    Parameters
+    ----------
+    poa_irradiance_w_m2 : numpy.ndarray
+        E, the effective irradiance on the panel [W/m2].
+    cell_temperature_c : numpy.ndarray
+        T_cell [degC].
+    peak_power_w : float
+        P_stc [W].
+    gamma_per_c : float
+        gamma [1/degC].
+
+    Returns
+    -------
+    numpy.ndarray
+        P [W].
+    """
+    power = pvlib.pvsystem.pvwatts_dc(poa_irradiance_w_m2, cell_temperature_c, peak_power_w, gamma_per_c)
+    return np.maximum(np.asarray(power, dtype=float), 0.0)
 
 
 @functools.lru_cache(maxsize=16)
 def cec_params(name: str) -> tuple[dict[str, float], float]:
-    m = cec_database()[name]
-    params = {k: float(m[k]) for k in ("alpha_sc", "a_ref", "I_L_ref", "I_o_ref", "R_sh_ref", "R_s", "Adjust")}
+    """The CEC parameters of module ``name`` (the arguments of ``pvlib.pvsystem.calcparams_cec``)
+    and its own STC MPP power [W]."""
+    module = cec_database()[name]
+    params = {k: float(module[k]) for k in ("alpha_sc", "a_ref", "I_L_ref", "I_o_ref", "R_sh_ref", "R_s", "Adjust")}
     stc = cec_mpp_w(np.array([1000.0]), np.array([25.0]), params)[0]
     return params, float(stc)
 
 
 def cec_mpp_w(e: np.ndarray, t: np.ndarray, params: dict[str, float]) -> np.ndarray:
+    """The unscaled module's MPP power [W] at irradiance ``e`` [W/m2] and cell temperature ``t``
+    [degC]: pvlib's ``calcparams_cec`` and ``max_power_point`` (Newton); 0 at or below 0.5 W/m2."""
     e = np.asarray(e, dtype=float)
     lit = e > 0.5  # the single-diode equations are singular in the dark
     out = np.zeros(np.broadcast(e, t).shape)
     if not lit.any():
         return out
-    tt = np.broadcast_to(np.asarray(t, dtype=float), out.shape)[lit]
-    il, io, rs, rsh, nvth = pvlib.pvsystem.calcparams_cec(e[lit], tt, **params)
+    lit_temperature = np.broadcast_to(np.asarray(t, dtype=float), out.shape)[lit]
+    il, io, rs, rsh, nvth = pvlib.pvsystem.calcparams_cec(e[lit], lit_temperature, **params)
     mpp = pvlib.pvsystem.max_power_point(il, io, rs, rsh, nvth, method="newton")
     out[lit] = np.maximum(np.asarray(mpp["p_mp"], dtype=float), 0.0)
     return out
@@ -79,13 +119,33 @@ def cec_mpp_w(e: np.ndarray, t: np.ndarray, params: dict[str, float]) -> np.ndar
 
 def pv_cec_power_w(poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray, peak_power_w: float,
                    module: str) -> np.ndarray:
-    """Single-diode MPP power of CEC module ``module``, scaled so that P(1000 W/m2, 25 degC) = ``peak_power_w``."""
+    """Single-diode MPP power of CEC module ``module``, scaled so that P(1000 W/m2, 25 degC) = ``peak_power_w``.
+
+    De Soto et al. (2006), Solar Energy 80(1), doi:10.1016/j.solener.2005.06.010.
+
+    Parameters
+    ----------
+    poa_irradiance_w_m2 : numpy.ndarray
+        Effective irradiance on the panel [W/m2].
+    cell_temperature_c : numpy.ndarray
+        T_cell [degC].
+    peak_power_w : float
+        The panel's STC power [W].
+    module : str
+        Name in pvlib's CEC module database.
+
+    Returns
+    -------
+    numpy.ndarray
+        P [W].
+    """
     params, stc = cec_params(module)
     return cec_mpp_w(poa_irradiance_w_m2, cell_temperature_c, params) * (peak_power_w / stc)
 
 
-def pv_power_w(p: Panel, poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray) -> np.ndarray:
-    """The PV model the panel section names (``panel.model``)."""
-    if p.model == "cec":
-        return pv_cec_power_w(poa_irradiance_w_m2, cell_temperature_c, p.peak_power_w, p.cec_module)
-    return pv_dc_power_w(poa_irradiance_w_m2, cell_temperature_c, p.peak_power_w, p.gamma_per_c)
+def pv_power_w(panel: Panel, poa_irradiance_w_m2: np.ndarray, cell_temperature_c: np.ndarray) -> np.ndarray:
+    """The MPP power [W] of the PV model the panel section names (``panel.model``: pvwatts or cec),
+    at irradiance [W/m2] and cell temperature [degC]."""
+    if panel.model == "cec":
+        return pv_cec_power_w(poa_irradiance_w_m2, cell_temperature_c, panel.peak_power_w, panel.cec_module)
+    return pv_dc_power_w(poa_irradiance_w_m2, cell_temperature_c, panel.peak_power_w, panel.gamma_per_c)

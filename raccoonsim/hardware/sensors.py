@@ -27,7 +27,7 @@ robot's firmware is taken to compute I' and P' from the shunt and bus readings i
 point, as above. ``model: ideal`` passes the truth through.
 
 The datasheet's typical errors (offset +-10 uV, gain +-0.2 %) are the scenario's defaults;
-the noise levels are assumptions (``raccoonsim.scenario.Sensor``).
+the noise levels are assumptions (:class:`raccoonsim.schema.scenario.Sensor`).
 """
 
 from __future__ import annotations
@@ -58,9 +58,11 @@ class Ina219Params:
     bus_noise_v: float = 2e-3
 
     @classmethod
-    def from_scenario(cls, s: Sensor) -> Ina219Params:
-        return cls(s.model, float(s.shunt_ohm), int(s.pga_gain), float(s.bus_range_v), s.shunt_offset_uv * 1e-6,
-                   float(s.gain_error), s.shunt_noise_uv * 1e-6, s.bus_noise_mv * 1e-3)
+    def from_scenario(cls, sensor: Sensor) -> Ina219Params:
+        """From the scenario's ``sensor`` section (uV and mV to V)."""
+        return cls(sensor.model, float(sensor.shunt_ohm), int(sensor.pga_gain), float(sensor.bus_range_v),
+                   sensor.shunt_offset_uv * 1e-6, float(sensor.gain_error), sensor.shunt_noise_uv * 1e-6,
+                   sensor.bus_noise_mv * 1e-3)
 
     @property
     def shunt_full_scale_v(self) -> float:
@@ -102,33 +104,51 @@ class Ina219:
         self.rng = rng
 
     @classmethod
-    def from_scenario(cls, s: Sensor, rng: np.random.Generator) -> Ina219:
-        return cls(Ina219Params.from_scenario(s), rng)
+    def from_scenario(cls, sensor: Sensor, rng: np.random.Generator) -> Ina219:
+        """The scenario's ``sensor``, drawing its noise from ``rng``."""
+        return cls(Ina219Params.from_scenario(sensor), rng)
 
     def read_many(self, voltage_v, current_a) -> Reading:
-        """Readings of bus voltage ``voltage_v`` [V] (at IN-) and current ``current_a`` [A] (arrays broadcast)."""
-        p = self.params
+        """Readings of bus voltage ``voltage_v`` [V] (at IN-) and current ``current_a`` [A] (arrays broadcast).
+
+        shunt code = rint(((1 + gain_error) I R_sh + offset + noise) / 10 uV), bus code =
+        rint(((1 + gain_error) V + noise) / 4 mV), each clipped to its register's range (an
+        overflow flagged); I' = code_sh 10 uV / R_sh, P' = V' I'.
+
+        Parameters
+        ----------
+        voltage_v : array-like
+            Bus voltage at IN- [V].
+        current_a : array-like
+            Current through the shunt [A].
+
+        Returns
+        -------
+        Reading
+            The readings [V, V, A, W] and the overflow flags.
+        """
+        params = self.params
         v, i = np.broadcast_arrays(np.asarray(voltage_v, dtype=float), np.asarray(current_a, dtype=float))
-        if p.model == "ideal":
-            return Reading(v.copy(), i * p.shunt_ohm, i.copy(), v * i, np.zeros(v.shape, dtype=bool))
-        n_sh = self.rng.normal(0.0, p.shunt_noise_v, v.shape)
-        n_bus = self.rng.normal(0.0, p.bus_noise_v, v.shape)
-        g = 1.0 + p.gain_error
-        code_sh = np.rint((g * i * p.shunt_ohm + p.shunt_offset_v + n_sh) / SHUNT_LSB_V)
-        code_bus = np.rint((g * v + n_bus) / BUS_LSB_V)
-        over = (np.abs(code_sh) > p.shunt_max_code) | (code_bus > p.bus_max_code)
-        code_sh = np.clip(code_sh, -p.shunt_max_code, p.shunt_max_code)
-        code_bus = np.clip(code_bus, 0, p.bus_max_code)
-        shunt_v = code_sh * SHUNT_LSB_V
-        bus_v = code_bus * BUS_LSB_V
-        cur = shunt_v / p.shunt_ohm
-        return Reading(bus_v, shunt_v, cur, bus_v * cur, over)
+        if params.model == "ideal":
+            return Reading(v.copy(), i * params.shunt_ohm, i.copy(), v * i, np.zeros(v.shape, dtype=bool))
+        shunt_noise = self.rng.normal(0.0, params.shunt_noise_v, v.shape)
+        bus_noise = self.rng.normal(0.0, params.bus_noise_v, v.shape)
+        gain = 1.0 + params.gain_error
+        shunt_code = np.rint((gain * i * params.shunt_ohm + params.shunt_offset_v + shunt_noise) / SHUNT_LSB_V)
+        bus_code = np.rint((gain * v + bus_noise) / BUS_LSB_V)
+        overflow = (np.abs(shunt_code) > params.shunt_max_code) | (bus_code > params.bus_max_code)
+        shunt_code = np.clip(shunt_code, -params.shunt_max_code, params.shunt_max_code)
+        bus_code = np.clip(bus_code, 0, params.bus_max_code)
+        shunt_v = shunt_code * SHUNT_LSB_V
+        bus_v = bus_code * BUS_LSB_V
+        current = shunt_v / params.shunt_ohm
+        return Reading(bus_v, shunt_v, current, bus_v * current, overflow)
 
     def read(self, voltage_v: float, current_a: float) -> Reading:
-        """One reading, as floats."""
-        r = self.read_many(np.asarray([voltage_v], dtype=float), np.asarray([current_a], dtype=float))
-        return Reading(float(r.bus_v[0]), float(r.shunt_v[0]), float(r.current_a[0]), float(r.power_w[0]),
-                       bool(r.overflow[0]))
+        """One reading, as floats (:meth:`read_many` of one)."""
+        many = self.read_many(np.asarray([voltage_v], dtype=float), np.asarray([current_a], dtype=float))
+        return Reading(float(many.bus_v[0]), float(many.shunt_v[0]), float(many.current_a[0]), float(many.power_w[0]),
+                       bool(many.overflow[0]))
 
 
 def shunt_loss_w(panel_power_w, panel_voltage_v, params: Ina219Params):
@@ -136,15 +156,29 @@ def shunt_loss_w(panel_power_w, panel_voltage_v, params: Ina219Params):
 
     Zero for the ``ideal`` sensor (no shunt) and where the panel gives no voltage. Floats give
     a float, arrays an array.
+
+    Parameters
+    ----------
+    panel_power_w : float or array-like
+        P [W].
+    panel_voltage_v : float or array-like
+        V_panel [V].
+    params : Ina219Params
+        The sensor (its ``shunt_ohm``).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The shunt's dissipation [W].
     """
-    r = params.shunt_ohm if params.model == "ina219" else 0.0
+    shunt_ohm = params.shunt_ohm if params.model == "ina219" else 0.0
     if np.ndim(panel_power_w) == 0 and np.ndim(panel_voltage_v) == 0:
         v = float(panel_voltage_v)
-        return (float(panel_power_w) / v) ** 2 * r if v > 0 else 0.0
+        return (float(panel_power_w) / v) ** 2 * shunt_ohm if v > 0 else 0.0
     p = np.asarray(panel_power_w, dtype=float)
     v = np.asarray(panel_voltage_v, dtype=float)
-    cur = np.divide(p, v, out=np.zeros(np.broadcast(p, v).shape), where=v > 0)
-    return cur * cur * r
+    current = np.divide(p, v, out=np.zeros(np.broadcast(p, v).shape), where=v > 0)
+    return current * current * shunt_ohm
 
 
 def read_panel_power(sensor: Ina219, panel_power_w, panel_voltage_v, high_side: bool = True):
@@ -155,38 +189,55 @@ def read_panel_power(sensor: Ina219, panel_power_w, panel_voltage_v, high_side: 
     V_bus = V_panel - I R_sh, so even an error-free INA219 reads P - I^2 R_sh, the power that
     passes the shunt (at the defaults, 2 W at 5.97 V: 0.335 A, 11 mW or 0.56 % less). The
     ``ideal`` sensor reads the panel power itself. Floats give a float, arrays an array.
+
+    Parameters
+    ----------
+    sensor : Ina219
+        The sensor (its noise is drawn from its generator).
+    panel_power_w : float or array-like
+        P [W].
+    panel_voltage_v : float or array-like
+        V_panel [V].
+    high_side : bool
+        Whether the bus ADC sees IN- of a high-side shunt (else V_panel).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The power read [W].
     """
     if isinstance(panel_power_w, float) and isinstance(panel_voltage_v, float):  # one reading: floats
         return _read_one(sensor, panel_power_w, panel_voltage_v, high_side)
     p = np.asarray(panel_power_w, dtype=float)
     v = np.asarray(panel_voltage_v, dtype=float)
-    cur = np.divide(p, v, out=np.zeros(np.broadcast(p, v).shape), where=v > 0)
+    current = np.divide(p, v, out=np.zeros(np.broadcast(p, v).shape), where=v > 0)
     if sensor.params.model == "ideal":
-        out = np.broadcast_to(p, cur.shape).astype(float)
+        out = np.broadcast_to(p, current.shape).astype(float)
     else:
-        v_bus = v - cur * sensor.params.shunt_ohm if high_side else v
-        out = sensor.read_many(v_bus, cur).power_w
+        v_bus = v - current * sensor.params.shunt_ohm if high_side else v
+        out = sensor.read_many(v_bus, current).power_w
     return float(out) if out.ndim == 0 else out
 
 
 def _read_one(sensor: Ina219, p: float, v: float, high_side: bool) -> float:
     """``read_panel_power`` of one reading in float arithmetic: the same expressions, and the
     same draws from the generator (``normal()`` of one value equals ``normal(size=1)``)."""
-    cur = p / v if v > 0 else 0.0
-    q = sensor.params
-    if q.model == "ideal":
+    current = p / v if v > 0 else 0.0
+    params = sensor.params
+    if params.model == "ideal":
         return p
-    v_bus = v - cur * q.shunt_ohm if high_side else v
+    v_bus = v - current * params.shunt_ohm if high_side else v
     # normal(0, s) is 0 + s * standard_normal() in numpy's Generator (the same draw, the same
     # number); the method without loc and scale costs half as much
-    z = sensor.rng.standard_normal
-    n_sh = 0.0 + q.shunt_noise_v * z()
-    n_bus = 0.0 + q.bus_noise_v * z()
-    g = 1.0 + q.gain_error
-    code_sh = round((g * cur * q.shunt_ohm + q.shunt_offset_v + n_sh) / SHUNT_LSB_V)  # half to even, as np.rint
-    code_bus = round((g * v_bus + n_bus) / BUS_LSB_V)
-    code_sh = min(max(code_sh, -q.shunt_max_code), q.shunt_max_code)
-    code_bus = min(max(code_bus, 0), q.bus_max_code)
-    shunt_v = code_sh * SHUNT_LSB_V
-    bus_v = code_bus * BUS_LSB_V
-    return float(bus_v * (shunt_v / q.shunt_ohm))
+    standard_normal = sensor.rng.standard_normal
+    shunt_noise = 0.0 + params.shunt_noise_v * standard_normal()
+    bus_noise = 0.0 + params.bus_noise_v * standard_normal()
+    gain = 1.0 + params.gain_error
+    # round: half to even, as np.rint
+    shunt_code = round((gain * current * params.shunt_ohm + params.shunt_offset_v + shunt_noise) / SHUNT_LSB_V)
+    bus_code = round((gain * v_bus + bus_noise) / BUS_LSB_V)
+    shunt_code = min(max(shunt_code, -params.shunt_max_code), params.shunt_max_code)
+    bus_code = min(max(bus_code, 0), params.bus_max_code)
+    shunt_v = shunt_code * SHUNT_LSB_V
+    bus_v = bus_code * BUS_LSB_V
+    return float(bus_v * (shunt_v / params.shunt_ohm))

@@ -92,13 +92,13 @@ class WireGeometry:
             sigma = dh * k / (span_m * math.sinh(k))  # (1): dh / (2 a sinh k)
             q_a = math.sinh(math.asinh(sigma) - k)
             length = math.hypot(span_m * math.sinh(k) / k, dh)
-        g = cls(float(span_m), float(height_a_m), float(height_b_m), float(sag_m), float(length), float(kappa),
-                float(q_a), float(azimuth_deg))
-        low = g.lowest_point()[1]
-        if low <= 0.0:
+        geometry = cls(float(span_m), float(height_a_m), float(height_b_m), float(sag_m), float(length),
+                       float(kappa), float(q_a), float(azimuth_deg))
+        lowest = geometry.lowest_point()[1]
+        if lowest <= 0.0:
             raise ValueError(f"the wire would touch the ground: with sag {sag_m} m its lowest point is "
-                             f"{low:.3f} m high (anchors at {height_a_m} m and {height_b_m} m)")
-        return g
+                             f"{lowest:.3f} m high (anchors at {height_a_m} m and {height_b_m} m)")
+        return geometry
 
     @classmethod
     def from_length(cls, length_m: float, height_a_m: float, height_b_m: float, sag_m: float = 0.0,
@@ -114,26 +114,27 @@ class WireGeometry:
         def short(d: float) -> float:  # arc length minus the wanted length, increasing in d
             return catenary_length_m(d, dh, sag_m) - length_m
 
-        lo, hi = 1e-6 * length_m, length_m
-        if short(lo) >= 0.0:
+        shortest_span, longest_span = 1e-6 * length_m, length_m
+        if short(shortest_span) >= 0.0:
             raise ValueError(f"a wire of length {length_m} m cannot sag {sag_m} m between anchors "
                              f"{abs(dh)} m apart in height: its length is too short for that sag")
-        return cls.from_span(bisect_increasing(short, lo, hi), height_a_m, height_b_m, sag_m, azimuth_deg)
+        return cls.from_span(bisect_increasing(short, shortest_span, longest_span), height_a_m, height_b_m, sag_m,
+                             azimuth_deg)
 
     @classmethod
-    def from_wire(cls, w: Wire) -> WireGeometry:
+    def from_wire(cls, wire: Wire) -> WireGeometry:
         """From the scenario's ``wire`` section (see the module docstring for the convention)."""
-        a, b = getattr(w, "anchor_a_xy_m", None), getattr(w, "anchor_b_xy_m", None)
-        sag = float(getattr(w, "sag_m", 0.0))
+        a, b = getattr(wire, "anchor_a_xy_m", None), getattr(wire, "anchor_b_xy_m", None)
+        sag = float(getattr(wire, "sag_m", 0.0))
         if a is not None and b is not None:
             span = math.hypot(b[0] - a[0], b[1] - a[1])
-            g = cls.from_span(span, w.height_a_m, w.height_b_m, sag, w.azimuth_deg)
-            if abs(g.length_m - w.length_m) > LENGTH_TOL_M:
-                raise ValueError(f"wire.length_m = {w.length_m} m disagrees with the arc length {g.length_m:.3f} m "
-                                 f"of a wire with sag {sag} m between the anchors ({span:.3f} m apart "
-                                 f"horizontally); length_m is the length along the wire")
-            return g
-        return cls.from_length(w.length_m, w.height_a_m, w.height_b_m, sag, w.azimuth_deg)
+            geometry = cls.from_span(span, wire.height_a_m, wire.height_b_m, sag, wire.azimuth_deg)
+            if abs(geometry.length_m - wire.length_m) > LENGTH_TOL_M:
+                raise ValueError(f"wire.length_m = {wire.length_m} m disagrees with the arc length "
+                                 f"{geometry.length_m:.3f} m of a wire with sag {sag} m between the anchors "
+                                 f"({span:.3f} m apart horizontally); length_m is the length along the wire")
+            return geometry
+        return cls.from_length(wire.length_m, wire.height_a_m, wire.height_b_m, sag, wire.azimuth_deg)
 
     # ---- derived -----------------------------------------------------------------------
     @property
@@ -150,17 +151,18 @@ class WireGeometry:
 
     def lowest_point(self) -> tuple[float, float]:
         """(arc length from A, height) of the wire's lowest point on [0, length_m]."""
-        cands = [0.0, self.length_m]
+        candidates = [0.0, self.length_m]
         if self.curvature_1_m > 0.0:
-            s_v = -self.slope_a_tan / self.curvature_1_m  # p(s_v) = 0
-            if 0.0 < s_v < self.length_m:
-                cands.append(s_v)
-        z = self.point_at(np.array(cands))[1]
+            s_vertex = -self.slope_a_tan / self.curvature_1_m  # p(s_vertex) = 0
+            if 0.0 < s_vertex < self.length_m:
+                candidates.append(s_vertex)
+        z = self.point_at(np.array(candidates))[1]
         i = int(np.argmin(z))
-        return float(cands[i]), float(z[i])
+        return float(candidates[i]), float(z[i])
 
     # ---- along the wire ----------------------------------------------------------------
     def _tangent(self, s):
+        """p(s) = dz/dx at arc length ``s``: q_A + kappa s."""
         return self.slope_a_tan + self.curvature_1_m * np.asarray(s, dtype=float)
 
     def slope_at(self, s):
@@ -170,7 +172,7 @@ class WireGeometry:
     def point_at(self, s):
         """(horizontal distance from A, height) [m] at arc length ``s`` from A."""
         s = np.asarray(s, dtype=float)
-        q, p, kap = self.slope_a_tan, self._tangent(s), self.curvature_1_m
+        q, p, kap = self.slope_a_tan, self._tangent(s), self.curvature_1_m  # q_A, p(s), kappa
         rq, rp = math.sqrt(1.0 + q * q), np.sqrt(1.0 + p * p)
         z = self.height_a_m + s * (2.0 * q + kap * s) / (rp + rq)
         e_a = q + rq if q >= 0.0 else 1.0 / (rq - q)
@@ -197,14 +199,14 @@ class WireGeometry:
     def points_xyz(self, s, origin_xy_m: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
         """(n, 3) map coordinates (x east, y north, z up) at arc lengths ``s``, A at ``origin_xy_m``."""
         x, z = self.point_at(s)
-        az = math.radians(self.azimuth_deg)
-        return np.stack([origin_xy_m[0] + x * math.sin(az), origin_xy_m[1] + x * math.cos(az), z], axis=-1)
+        azimuth = math.radians(self.azimuth_deg)
+        return np.stack([origin_xy_m[0] + x * math.sin(azimuth), origin_xy_m[1] + x * math.cos(azimuth), z], axis=-1)
 
 
-def check(w: Wire) -> str | None:
+def check(wire: Wire) -> str | None:
     """The reason the scenario's wire cannot exist, or None (for the scenario's validation)."""
     try:
-        WireGeometry.from_wire(w)
+        WireGeometry.from_wire(wire)
     except ValueError as e:
         return str(e)
     return None
