@@ -410,12 +410,12 @@ def test_shade_map_scales_an_earlier_days_reading_by_the_clear_sky_now():
                       lambda a, b: (60.0 * abs(b - a), 12.0 * abs(b - a)))
         pol = registry.make_policy(Policy(kind="shade_map"), L, 10.0, clock=clock)
         pol.learn(10.0, 0.5)
-        assert pol.val[pol._slot(box["t"]), 10] == pytest.approx(0.5 / ghi(30.0))
+        assert pol.ratio_map[pol._slot(box["t"]), 10] == pytest.approx(0.5 / ghi(30.0))
         box["t"] += 86400.0
         if el_today < 0:
-            before = pol.val.copy()
+            before = pol.ratio_map.copy()
             pol.learn(10.0, 0.0)
-            np.testing.assert_array_equal(pol.val, before)
+            np.testing.assert_array_equal(pol.ratio_map, before)
         _, _, pred = pol.plan_rest_of_day()
         assert pol.expected_w(pred, box["t"], 10.0) == pytest.approx(want, rel=1e-9, abs=1e-12)
 
@@ -431,7 +431,7 @@ def test_shade_map_reads_every_plan_position_it_passes_on_a_move():
             (14.3, 12.0, [0.2, 0.4], [14.0, 13.0, 12.0], [13, 14], None),
             (10.0, 14.0, [], [11.0], [], 10.6)):
         pol.position_m = start
-        pol.val[:] = np.nan
+        pol.ratio_map[:] = np.nan
         gen, moves, todo = pol._walk_to(target), [], list(readings)
         reply = None
         try:
@@ -448,7 +448,7 @@ def test_shade_map_reads_every_plan_position_it_passes_on_a_move():
             reached = stop.value
         assert moves == pytest.approx(want_moves) and not todo, (start, target, moves)
         assert reached == pytest.approx(target if stop_at is None else stop_at)
-        assert sorted(np.flatnonzero(~np.isnan(pol.val).all(axis=0)).tolist()) == want_cells
+        assert sorted(np.flatnonzero(~np.isnan(pol.ratio_map).all(axis=0)).tolist()) == want_cells
 
 
 def test_clear_sky_ceiling_is_haurwitz_as_pvlib_computes_it():
@@ -549,9 +549,9 @@ def _mapped_shade_map(box, value_w=1.0, **kw):
     from raccoonsim.control.shade_map import clear_sky_ghi_w_m2
 
     pol = registry.make_policy(Policy(kind="shade_map", **kw), L, 10.0, clock=_sunny_clock(box, 40.0))
-    pol.val[:] = value_w / float(clear_sky_ghi_w_m2(40.0))  # the map holds readings / clear-sky GHI
-    pol.tod_of[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
-    pol.day_of[:] = 0
+    pol.ratio_map[:] = value_w / float(clear_sky_ghi_w_m2(40.0))  # the map holds readings / clear-sky GHI
+    pol.time_of_day_s[:] = (np.arange(pol.n_slots)[:, None] + 0.5) * pol.slot_s
+    pol.day_of_reading[:] = 0
     pol.ratio = 1e-3
     return pol
 
@@ -643,7 +643,7 @@ def test_shade_map_exploring_caps_the_holds_in_a_patch_not_at_a_position():
             box["t"] += cmd.duration_s
     first = [x for k, x in holds if k == 0]
     assert first == [2.0] * slots, holds  # held at the start, then walked through the patch
-    assert pol.val[:, 3:9].any() and not np.isnan(pol.val[:, :]).all(axis=0).any()  # the whole wire read
+    assert pol.ratio_map[:, 3:9].any() and not np.isnan(pol.ratio_map[:, :]).all(axis=0).any()  # the whole wire read
     again = [x for k, x in holds if k == 1]
     assert len(again) == slots and all(patch(x) for x in again), holds  # held again on the way back
 

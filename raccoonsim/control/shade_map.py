@@ -21,10 +21,10 @@ def clear_sky_ghi_w_m2(elevation_deg):
     because pvlib's function takes a pandas Series (about 1 ms a call) and the policy calls it
     for one number at a time; a test pins it to pvlib's.
     """
-    cz = np.sin(np.radians(np.asarray(elevation_deg, dtype=float)))
+    cos_zenith = np.sin(np.radians(np.asarray(elevation_deg, dtype=float)))
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        ghi = 1098.0 * cz * np.exp(-0.059 / cz)
-    return np.where(cz > 0.0, ghi, 0.0)
+        ghi = 1098.0 * cos_zenith * np.exp(-0.059 / cos_zenith)
+    return np.where(cos_zenith > 0.0, ghi, 0.0)
 
 
 def clear_sky_divisor(ghi_w_m2, floor_w_m2: float):
@@ -35,22 +35,35 @@ def clear_sky_divisor(ghi_w_m2, floor_w_m2: float):
     return np.where(ghi > 0.0, np.maximum(ghi, floor_w_m2), 0.0)
 
 
-def predict_map(val: np.ndarray, tod_s: np.ndarray, row_s: float) -> np.ndarray:
+def predict_map(ratio_map: np.ndarray, time_of_day_s: np.ndarray, row_s: float) -> np.ndarray:
     """The learnt map as a field: rows every ``row_s`` over a day, a column per plan position.
 
-    ``val[k, g]`` is the latest value in time-of-day slot k at position g (NaN where none; shade_map
-    keeps readings over the clear-sky GHI),
-    ``tod_s[k, g]`` the time of day [s] it was taken. Per position, the prediction at a row's
-    midpoint is the linear interpolation in time of day between the position's readings, held
-    flat before the first and after the last; 0 for a position never read.
+    Per position, the prediction at a row's midpoint is the linear interpolation in time of day
+    between the position's readings, held flat before the first and after the last; 0 for a
+    position never read.
+
+    Parameters
+    ----------
+    ratio_map : numpy.ndarray
+        (n_slots, n_positions): the latest value in time-of-day slot k at position g, NaN where
+        none (shade_map keeps readings over the clear-sky GHI [W per W/m2]).
+    time_of_day_s : numpy.ndarray
+        (n_slots, n_positions): the time of day [s] each value was taken.
+    row_s : float
+        The rows' spacing [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        (n_rows, n_positions), in the values' unit.
     """
     n_rows = max(1, math.ceil(86400.0 / row_s - 1e-9))
     t = (np.arange(n_rows) + 0.5) * row_s
-    out = np.zeros((n_rows, val.shape[1]))
-    for g in range(val.shape[1]):
-        k = np.flatnonzero(~np.isnan(val[:, g]))
+    out = np.zeros((n_rows, ratio_map.shape[1]))
+    for g in range(ratio_map.shape[1]):
+        k = np.flatnonzero(~np.isnan(ratio_map[:, g]))
         if k.size:
-            out[:, g] = np.interp(t, tod_s[k, g], val[k, g])
+            out[:, g] = np.interp(t, time_of_day_s[k, g], ratio_map[k, g])
     return out
 
 
@@ -129,10 +142,10 @@ class ShadeMap(PolicyBase):
         self.slot_s = float(params.map_slot_s)
         self.n_slots = max(1, math.ceil(86400.0 / self.slot_s - 1e-9))
         # the latest reading per cell over the clear-sky GHI then [W per W/m2]
-        self.val = np.full((self.n_slots, self.grid_m.size), np.nan)
-        self.tod_of = np.zeros(self.val.shape)  # its time of day [s]
-        self.day_of = np.full(self.val.shape, -1, dtype=int)  # the day of each cell's reading
-        self.sunny = np.zeros(self.val.shape, dtype=bool)  # was that reading near the clear-sky ceiling?
+        self.ratio_map = np.full((self.n_slots, self.grid_m.size), np.nan)
+        self.time_of_day_s = np.zeros(self.ratio_map.shape)  # its time of day [s]
+        self.day_of_reading = np.full(self.ratio_map.shape, -1, dtype=int)  # the day of each cell's reading
+        self.sunny = np.zeros(self.ratio_map.shape, dtype=bool)  # whether that reading came near the clear-sky ceiling
         self.ratio = 0.0  # highest reading / clear-sky GHI so far [W per W/m2]
         self.direction = 1 if self.position_m < self.length_m / 2.0 else -1
         self._costs: dict[tuple[float, float], tuple[float, float]] = {}
@@ -143,23 +156,26 @@ class ShadeMap(PolicyBase):
 
     # -- the map -------------------------------------------------------------------------
     def _slot(self, t_s: float) -> int:
+        """The time-of-day slot of ``t_s``."""
         return int((t_s % 86400.0) // self.slot_s) % self.n_slots
 
     def _cell_index(self, x_m: float) -> int | None:
+        """The plan position within a quarter spacing of ``x_m``, or None."""
         g = int(round(x_m / self.spacing_m))
         g = min(max(g, 0), self.grid_m.size - 1)
         return g if abs(x_m - self.grid_m[g]) <= 0.25 * self.spacing_m + 1e-9 else None
 
     def learn(self, x_m: float, p_w: float) -> None:
+        """Enter the reading ``p_w`` [W] taken now at ``x_m`` [m] in the map, and in the ceiling's ratio."""
         now = self.clock.now_s()
         g = self._cell_index(x_m)
         k = self._slot(now)
         ghi = float(clear_sky_ghi_w_m2(self.clock.sun_deg(now)[1]))
-        div = float(clear_sky_divisor(ghi, self.GHI_FLOOR_W_M2))
-        if g is not None and div > 0.0:  # with the sun down the prediction is 0 whatever the map says
-            self.val[k, g] = p_w / div
-            self.day_of[k, g] = int(now // 86400.0)
-            self.tod_of[k, g] = now % 86400.0
+        divisor = float(clear_sky_divisor(ghi, self.GHI_FLOOR_W_M2))
+        if g is not None and divisor > 0.0:  # with the sun down the prediction is 0 whatever the map says
+            self.ratio_map[k, g] = p_w / divisor
+            self.day_of_reading[k, g] = int(now // 86400.0)
+            self.time_of_day_s[k, g] = now % 86400.0
         if ghi > 50.0 and p_w > 4.0 * self.p.power_threshold_w:  # a sunlit reading, the sun well up
             self.ratio = max(self.ratio, p_w / ghi)
         if g is not None:  # near the ceiling (ceiling_w's, from the GHI just computed); unknown: not
@@ -171,8 +187,8 @@ class ShadeMap(PolicyBase):
         hold a reading from an earlier day than t_s's."""
         k = max(1, math.ceil(self.p.map_reach_s / self.slot_s))
         rows = (self._slot(t_s) + np.arange(-k, k + 1)) % self.n_slots
-        d = self.day_of[rows]
-        return rows, (d >= 0) & (d < int(t_s // 86400.0))
+        days = self.day_of_reading[rows]
+        return rows, (days >= 0) & (days < int(t_s // 86400.0))
 
     def known_fraction(self, t_s: float) -> float:
         """Fraction of plan positions holding a reading from an earlier day within map_reach_s of
@@ -207,6 +223,7 @@ class ShadeMap(PolicyBase):
         return self._rows
 
     def _cost(self, x0: float, x1: float) -> tuple[float, float]:
+        """The Clock's move cost from ``x0`` to ``x1``, memoised."""
         key = (x0, x1)
         if key not in self._costs:
             if self.clock.move_cost is None:
@@ -215,17 +232,21 @@ class ShadeMap(PolicyBase):
         return self._costs[key]
 
     def plan_rest_of_day(self) -> tuple[Plan, float, np.ndarray]:
+        """Plan from now to the day's end on the map's prediction: (the plan, the day's start [s],
+        the predicted field [W], rows every ROW_S by plan positions)."""
         now = self.clock.now_s()
         origin = now - (now % 86400.0)
-        pred = predict_map(self.val, self.tod_of, self.ROW_S) * self._clear_sky_rows(origin)[:, None]
-        plan = plan_day(pred, self.ROW_S, self.spacing_m, now - origin, 86400.0, self.position_m, self.grid_m,
+        prediction = (predict_map(self.ratio_map, self.time_of_day_s, self.ROW_S)
+                      * self._clear_sky_rows(origin)[:, None])
+        plan = plan_day(prediction, self.ROW_S, self.spacing_m, now - origin, 86400.0, self.position_m, self.grid_m,
                         self.p.oracle_epoch_s, self._cost)
         self.plans += 1
-        return plan, origin, pred
+        return plan, origin, prediction
 
-    def expected_w(self, pred: np.ndarray, t_s: float, x_m: float) -> float:
-        row = min(int((t_s % 86400.0) // self.ROW_S), pred.shape[0] - 1)
-        return float(interp_cols(pred, self.spacing_m, np.array([row]), np.array([x_m]))[0])
+    def expected_w(self, prediction: np.ndarray, t_s: float, x_m: float) -> float:
+        """The predicted power [W] at ``t_s`` and ``x_m`` (interpolated between plan positions)."""
+        row = min(int((t_s % 86400.0) // self.ROW_S), prediction.shape[0] - 1)
+        return float(interp_cols(prediction, self.spacing_m, np.array([row]), np.array([x_m]))[0])
 
     # -- the sub-policies ------------------------------------------------------------------
     def _delegate(self, gen):
@@ -242,17 +263,15 @@ class ShadeMap(PolicyBase):
             elif isinstance(cmd, Measure) and reply is not None:
                 self.learn(self.position_m, float(reply))
 
-    def _explore_step(self, p_w: float, ceil_w: float, held: int):
+    def _explore_step(self, p_w: float, ceiling_w: float, held: int):
         """One step of the walk: hold a slot at a near-ceiling reading, else walk on to the next
         plan position (reversing at the ends). ``held`` counts the slots held in the sunny patch
         the walk is in, moves along it included: after ``map_hold_slots`` of them it walks on
         through the patch without holding, and holds again only in the next patch, after a
-        reading below the hold level, or on its way back from an end of the wire. (Counting only
-        the slots held at one position let the walk crawl along a slowly moving patch for hours,
-        a position a half-hour, while the rest of the wire went unread at those times of day,
-        and the map's plans never learnt of it.) ``ceil_w``: the clear-sky ceiling now. Returns
-        the new count."""
-        sunny = p_w >= self.p.map_hold_fraction * ceil_w
+        reading below the hold level, or on its way back from an end of the wire, so that a
+        slowly moving patch does not keep the walk from the rest of the wire for hours.
+        ``ceiling_w``: the clear-sky ceiling now. Returns the new count."""
+        sunny = p_w >= self.p.map_hold_fraction * ceiling_w
         if not sunny:
             held = 0  # out of the patch
         if held < self.p.map_hold_slots and sunny:
@@ -262,14 +281,14 @@ class ShadeMap(PolicyBase):
             return held + 1
         g = self._cell_index(self.position_m)
         here = round(self.position_m / self.spacing_m) if g is None else g
-        nxt = here + self.direction
-        if not 0 <= nxt < self.grid_m.size:
+        onward = here + self.direction
+        if not 0 <= onward < self.grid_m.size:
             self.direction = -self.direction
-            nxt = here + self.direction
+            onward = here + self.direction
             held = 0  # a new pass: the patch at the end may be held again on the way back
         self.state = State.SWEEP
         self._record("explore", p_w)
-        yield from self._move(float(self.grid_m[nxt]))
+        yield from self._move(float(self.grid_m[onward]))
         yield Wait(self.p.wait_s)
         return held
 
@@ -280,24 +299,24 @@ class ShadeMap(PolicyBase):
         the way's readings come almost free. A reading that fails is skipped, not retried; a
         move that stops short ends the walk."""
         target_m = float(target_m)
-        q0 = self.position_m / self.spacing_m
-        i1 = round(target_m / self.spacing_m)
-        step = 1 if i1 > q0 else -1
+        here = self.position_m / self.spacing_m  # in plan spacings
+        last = round(target_m / self.spacing_m)
+        step = 1 if last > here else -1
         # the plan positions between, the first more than a quarter spacing on (the map's own tolerance)
-        i0 = math.floor(q0 + 0.25 + 1e-9) + 1 if step > 0 else math.ceil(q0 - 0.25 - 1e-9) - 1
-        for g in range(i0, i1, step):
+        first = math.floor(here + 0.25 + 1e-9) + 1 if step > 0 else math.ceil(here - 0.25 - 1e-9) - 1
+        for g in range(first, last, step):
             x = float(self.grid_m[g])
             reached = yield from self._move(x)
             if abs(reached - x) > 1e-6:
                 return reached
             yield Wait(self.p.wait_s)
-            q = yield Measure()
-            if q is not None:
-                self.last_measured_w = float(q)
-                self.learn(self.position_m, float(q))
+            reading = yield Measure()
+            if reading is not None:
+                self.last_measured_w = float(reading)
+                self.learn(self.position_m, float(reading))
         return (yield from self._move(target_m))
 
-    def _probe(self, p_here: float, pred: np.ndarray):
+    def _probe(self, p_here: float, prediction: np.ndarray):
         """Read the neighbouring plan positions, the one the map predicts better first, and stay at
         the first that reads more than here; back home if neither does. Returns (moved, the
         reading where it stands)."""
@@ -306,76 +325,77 @@ class ShadeMap(PolicyBase):
             return False, p_here
         now = self.clock.now_s()
         sides = [h for h in (g - 1, g + 1) if 0 <= h < self.grid_m.size]
-        sides.sort(key=lambda h: -self.expected_w(pred, now, float(self.grid_m[h])))
+        sides.sort(key=lambda h: -self.expected_w(prediction, now, float(self.grid_m[h])))
         home = float(self.grid_m[g])
         for h in sides:
             self.state = State.SEARCH
             self._record("probe", p_here)
             yield from self._move(float(self.grid_m[h]))
             yield Wait(self.p.wait_s)
-            q = yield from self._measure()
-            self.learn(self.position_m, q)
-            if q > p_here:
-                return True, q
+            reading = yield from self._measure()
+            self.learn(self.position_m, reading)
+            if reading > p_here:
+                return True, reading
         yield from self._move(home)
         yield Wait(self.p.wait_s)
         return False, p_here
 
     def run(self) -> PolicyGen:
-        r_best = 0.0  # the best reading / ceiling since the last move
-        plan, origin, pred, moves = None, 0.0, None, []
+        best_share = 0.0  # the best share (reading / ceiling) since the last move
+        plan, origin, prediction, moves = None, 0.0, None, []
         held = 0
         while True:
             p = yield from self._measure()
             now = self.clock.now_s()
-            expected = None if pred is None or now >= origin + 86400.0 else self.expected_w(pred, now, self.position_m)
+            expected = (None if prediction is None or now >= origin + 86400.0
+                        else self.expected_w(prediction, now, self.position_m))
             self.learn(self.position_m, p)
-            ceil = self.ceiling_w(now)
+            ceiling = self.ceiling_w(now)
             # with the computed sun up (a ceiling above 0) and a map of this time of day, plan rather
             # than sleep: the map may know a spot where the first light falls before the ceiling rises
-            mapped = (0.0 < ceil < math.inf
+            mapped = (0.0 < ceiling < math.inf
                       and (self.known_fraction(now) >= self.p.map_known_fraction or self.sunny_known(now)))
-            if p <= self.p.power_threshold_w and ceil <= 4.0 * self.p.power_threshold_w and not mapped:
+            if p <= self.p.power_threshold_w and ceiling <= 4.0 * self.p.power_threshold_w and not mapped:
                 self.state = State.SLEEP  # no sun around: not even the open sky would give much
                 self._record("sleep", p)
-                plan, pred = None, None
+                plan, prediction = None, None
                 yield Wait(self.p.check_period_s)
                 continue
             if self.known_fraction(now) < self.p.map_known_fraction and not self.sunny_known(now):
-                plan, pred = None, None
+                plan, prediction = None, None
                 self.explore_readings += 1
-                held = yield from self._explore_step(p, ceil, held)
+                held = yield from self._explore_step(p, ceiling, held)
                 continue
             if plan is not None and expected is not None:
-                tol = max(self.p.drop_fraction * expected, self.p.power_threshold_w)  # below the sleep
-                if p < expected - tol:  # threshold a miss is sensor noise, not worth a search
+                tolerance = max(self.p.drop_fraction * expected, self.p.power_threshold_w)  # below the sleep
+                if p < expected - tolerance:  # threshold a miss is sensor noise, not worth a search
                     self._record("map_missed", p)
-                    r_best = 0.0  # it moves: the best since arriving starts again
-                    _, p = yield from self._probe(p, pred)  # the shade moved a step, or the map is wrong here?
-                    if p < expected - tol:
+                    best_share = 0.0  # it moves: the best since arriving starts again
+                    _, p = yield from self._probe(p, prediction)  # the shade moved a step, or the map is wrong here?
+                    if p < expected - tolerance:
                         self.fallbacks += 1
                         self.searcher.position_m, self.searcher.events = self.position_m, self.events
                         self.searcher.step_m = self.p.reinit_step_m
                         self.state = State.SEARCH
                         yield from self._delegate(self.searcher.search(p))
                     plan = None
-                elif p > expected + tol:
+                elif p > expected + tolerance:
                     self._record("map_exceeded", p)
                     plan = None
             # a sunny reading falling behind the best since arriving (relative to the ceiling, so the
             # sun's own decline does not count): the fleck may have moved on; read the neighbours
-            r = p / ceil if 0.0 < ceil < math.inf else 0.0
+            share = p / ceiling if 0.0 < ceiling < math.inf else 0.0
             due = bool(moves) and origin + moves[0][0] <= now + self.slot_s
             if (self.p.map_probe_drop > 0.0 and plan is not None and expected is not None and not due
-                    and p > 4.0 * self.p.power_threshold_w and r < (1.0 - self.p.map_probe_drop) * r_best):
-                moved, p = yield from self._probe(p, pred)
-                r = p / ceil
-                r_best = 0.0
+                    and p > 4.0 * self.p.power_threshold_w and share < (1.0 - self.p.map_probe_drop) * best_share):
+                moved, p = yield from self._probe(p, prediction)
+                share = p / ceiling
+                best_share = 0.0
                 if moved:
                     plan = None  # the map has changed where the plan stood
-            r_best = max(r_best, r)
+            best_share = max(best_share, share)
             if plan is None or now >= origin + 86400.0:
-                plan, origin, pred = self.plan_rest_of_day()
+                plan, origin, prediction = self.plan_rest_of_day()
                 moves = list(plan.moves)
                 self.state = State.HOLD
                 self.g_best_w = plan.value_j / 3600.0  # the planned rest of the day [Wh]
@@ -386,12 +406,12 @@ class ShadeMap(PolicyBase):
                 self.state = State.MOVE
                 self.x_best_m = target
                 self._record("map_move", p)
-                r_best = 0.0
+                best_share = 0.0
                 yield from self._walk_to(target)
                 yield Wait(self.p.wait_s)
                 continue
             self.state = State.HOLD
-            nxt = now + self.slot_s - (now % self.slot_s) if now % self.slot_s > 1e-6 else now + self.slot_s
+            wake_s = now + self.slot_s - (now % self.slot_s) if now % self.slot_s > 1e-6 else now + self.slot_s
             if moves:
-                nxt = min(nxt, origin + moves[0][0])
-            yield Wait(max(nxt - now, self.p.wait_s))
+                wake_s = min(wake_s, origin + moves[0][0])
+            yield Wait(max(wake_s - now, self.p.wait_s))
