@@ -11,6 +11,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Plan:
+    """A day's plan: its value [J], its moves, and the grid it was planned on."""
+
     value_j: float  # harvest minus move energy over the horizon, as the DP models it
     moves: list[tuple[float, float]]  # (start time [s, the day's origin], target [m])
     positions_m: np.ndarray
@@ -19,7 +21,24 @@ class Plan:
 
 
 def interp_cols(h_w: np.ndarray, dx_m: float, rows: np.ndarray, x_m: np.ndarray) -> np.ndarray:
-    """h_w[rows, x] with linear interpolation between evenly spaced columns (clamped)."""
+    """h_w[rows, x] with linear interpolation between evenly spaced columns (clamped).
+
+    Parameters
+    ----------
+    h_w : numpy.ndarray
+        (n_rows, n_columns) field [W], column c at position c * dx_m.
+    dx_m : float
+        The columns' spacing [m].
+    rows : numpy.ndarray
+        Row indices, broadcast with ``x_m``.
+    x_m : numpy.ndarray
+        Positions [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        The interpolated field [W].
+    """
     n = h_w.shape[1] - 1
     u = np.clip(np.asarray(x_m, dtype=float) / dx_m, 0.0, n)
     j = np.minimum(np.floor(u).astype(int), max(n - 1, 0))
@@ -69,83 +88,84 @@ def plan_day(harvest_w: np.ndarray, step_s: float, dx_m: float, t0_s: float, t_e
     n = P.size
     i0 = int(np.argmin(np.abs(P - x0_m)))
     K = max(0, math.ceil((t_end_s - t0_s) / epoch_s - 1e-9))
-    dur = np.zeros((n, n))
+    duration = np.zeros((n, n))
     energy = np.zeros((n, n))
     for i in range(n):
         for j in range(n):
             if i != j:
-                dur[i, j], energy[i, j] = move_cost(float(P[i]), float(P[j]))
-    off = np.maximum(1, np.ceil(dur / epoch_s - 1e-9).astype(int))
-    tau = t0_s + epoch_s * np.arange(K + int(off.max()) + 1)
+                duration[i, j], energy[i, j] = move_cost(float(P[i]), float(P[j]))
+    epochs_taken = np.maximum(1, np.ceil(duration / epoch_s - 1e-9).astype(int))
+    tau = t0_s + epoch_s * np.arange(K + int(epochs_taken.max()) + 1)
     # rows up to the last instant any transition reaches; times are clipped to the horizon
     n_rows = int(math.ceil(tau[-1] / step_s)) + 2
-    h = np.zeros((n_rows, harvest_w.shape[1]))
-    r_end = min(harvest_w.shape[0], n_rows)
-    h[:r_end] = harvest_w[:r_end]
+    harvest = np.zeros((n_rows, harvest_w.shape[1]))
+    rows_given = min(harvest_w.shape[0], n_rows)
+    harvest[:rows_given] = harvest_w[:rows_given]
     rows_all = np.arange(n_rows)
     # cumulative energy at each plan position: C[r, i] = integral from 0 to r * step_s
-    hp = interp_cols(h, dx_m, rows_all[:, None], P[None, :])  # (n_rows, n)
-    cum = np.vstack([np.zeros((1, n)), np.cumsum(hp * step_s, axis=0)])
+    harvest_at = interp_cols(harvest, dx_m, rows_all[:, None], P[None, :])  # (n_rows, n)
+    cumulative = np.vstack([np.zeros((1, n)), np.cumsum(harvest_at * step_s, axis=0)])
 
-    def cum_at(t_s: np.ndarray, i) -> np.ndarray:
+    def cumulative_at(t_s: np.ndarray, i) -> np.ndarray:
         t_s = np.minimum(t_s, t_end_s)
         r = np.clip(np.floor(t_s / step_s).astype(int), 0, n_rows - 1)
-        return cum[r, i] + (t_s - r * step_s) * hp[r, i]
+        return cumulative[r, i] + (t_s - r * step_s) * harvest_at[r, i]
 
     tk = tau[:K]
     # vectorised over (k, i, j) for the holds and over (k, j, slice) per origin i for the paths
-    # (a loop over pairs cost 0.25 s a plan; shade_map replans several times a day)
-    jj3 = np.arange(n)[None, None, :]
-    t_arr = tk[:, None, None] + dur[None]
-    hold = cum_at(tau[np.arange(K)[:, None, None] + off[None]], jj3) - cum_at(t_arr, jj3)
+    # (a loop over pairs costs 0.25 s a plan; shade_map replans several times a day)
+    j_index = np.arange(n)[None, None, :]
+    arrival_s = tk[:, None, None] + duration[None]
+    next_epoch_s = tau[np.arange(K)[:, None, None] + epochs_taken[None]]
+    hold = cumulative_at(next_epoch_s, j_index) - cumulative_at(arrival_s, j_index)
     G = hold - energy[None]
-    m_max = max(1, int(np.ceil(dur.max() / step_s - 1e-9)))
-    lo = step_s * np.arange(m_max)
-    n_col = h.shape[1] - 1
-    h_flat = h.ravel()
+    m_max = max(1, int(np.ceil(duration.max() / step_s - 1e-9)))
+    slice_start = step_s * np.arange(m_max)
+    n_col = harvest.shape[1] - 1
+    h_flat = harvest.ravel()
     # with epochs a whole number of rows apart, floor((tau_k + mid) / step) is the first epoch's
-    # row plus k times that number (up to round-off when t0 + mid falls within ~1e-12 of a row's
+    # row plus k times that number (up to round-epochs_taken when t0 + mid falls within ~1e-12 of a row's
     # edge, where either row is the midpoint rule's)
     ratio = epoch_s / step_s
     rows_per_epoch = t0_s >= 0.0 and abs(ratio - round(ratio)) < 1e-9
-    k_shift = (np.arange(K) * int(round(ratio)) * h.shape[1])[:, None, None]
+    k_shift = (np.arange(K) * int(round(ratio)) * harvest.shape[1])[:, None, None]
     for i in range(n):
-        d = dur[i]  # (n,): 0 for j == i, whose slices all get zero width
-        hi = np.minimum(lo[None, :] + step_s, d[:, None])
-        w = np.maximum(hi - lo[None, :], 0.0)
-        mid = (lo[None, :] + hi) / 2.0
-        frac = np.divide(mid, d[:, None], out=np.zeros_like(mid), where=d[:, None] > 0)
-        x = P[i] + (P - P[i])[:, None] * np.clip(frac, 0.0, 1.0)
+        d = duration[i]  # (n,): 0 for j == i, whose slices all get zero width
+        slice_end = np.minimum(slice_start[None, :] + step_s, d[:, None])
+        width = np.maximum(slice_end - slice_start[None, :], 0.0)
+        mid = (slice_start[None, :] + slice_end) / 2.0
+        fraction = np.divide(mid, d[:, None], out=np.zeros_like(mid), where=d[:, None] > 0)
+        x = P[i] + (P - P[i])[:, None] * np.clip(fraction, 0.0, 1.0)
         # the columns and weights of interp_cols, per (j, slice): they do not depend on the epoch
         u = np.clip(x / dx_m, 0.0, n_col)
         c0 = np.minimum(np.floor(u).astype(int), max(n_col - 1, 0))
         f = u - c0
         c1 = np.minimum(c0 + 1, n_col)
         if rows_per_epoch:  # the epochs a whole number of rows apart: a row is the first epoch's, shifted
-            idx0 = (np.floor((t0_s + mid) / step_s).astype(int) * h.shape[1] + c0)[None] + k_shift
+            idx0 = (np.floor((t0_s + mid) / step_s).astype(int) * harvest.shape[1] + c0)[None] + k_shift
             p_mid = h_flat[idx0] * (1.0 - f) + h_flat[idx0 + (c1 - c0)] * f
         else:
             t_mid = tk[:, None, None] + mid[None]
-            base = np.clip(np.floor(t_mid / step_s).astype(int), 0, n_rows - 1) * h.shape[1]
+            base = np.clip(np.floor(t_mid / step_s).astype(int), 0, n_rows - 1) * harvest.shape[1]
             p_mid = h_flat[base + c0] * (1.0 - f) + h_flat[base + c1] * f
         late = tk + mid.max() >= t_end_s  # the epochs whose paths may run past the horizon
         if late.any():
             p_mid[late] = np.where(tk[late, None, None] + mid[None] < t_end_s, p_mid[late], 0.0)
-        p_mid *= w
+        p_mid *= width
         G[:, i, :] += p_mid.sum(axis=2)
-    V = np.zeros((K + int(off.max()) + 1, n))
+    V = np.zeros((K + int(epochs_taken.max()) + 1, n))
     A = np.zeros((K, n), dtype=int)
     jj = np.broadcast_to(np.arange(n), (n, n))
     for k in range(K - 1, -1, -1):
-        cand = G[k] + V[k + off, jj]
-        A[k] = np.argmax(cand, axis=1)
-        V[k] = cand[np.arange(n), A[k]]
+        candidates = G[k] + V[k + epochs_taken, jj]
+        A[k] = np.argmax(candidates, axis=1)
+        V[k] = candidates[np.arange(n), A[k]]
     moves = []
     k, i = 0, i0
     while k < K:
         j = int(A[k, i])
         if j != i:
             moves.append((float(tau[k]), float(P[j])))
-        k += int(off[i, j])
+        k += int(epochs_taken[i, j])
         i = j
     return Plan(float(V[0, i0]) if K > 0 else 0.0, moves, P, tau[:K], float(t_end_s))
