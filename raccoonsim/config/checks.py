@@ -21,19 +21,18 @@ from ..schema.scenario import Robot, Scenario
 def _speed_problem(sc: "Scenario") -> str | None:
     """The cruise speed must be reachable with the H-bridge fully on, up the wire's steepest climb."""
     try:
-        geom = WireGeometry.from_wire(sc.wire)
+        geometry = WireGeometry.from_wire(sc.wire)
     except ValueError:
         return None  # the wire's own check reports it
-    s = np.linspace(0.0, geom.length_m, 61)
-    steepest = float(np.max(np.abs(geom.slope_at(s))))
-    p = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
-    vmax = float(motor.max_speed_m_s(steepest, 1, p))
+    s = np.linspace(0.0, geometry.length_m, 61)
+    steepest = float(np.max(np.abs(geometry.slope_at(s))))
+    motor_params = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
+    vmax = float(motor.max_speed_m_s(steepest, 1, motor_params))
     if not np.isfinite(vmax) or vmax <= sc.robot.speed_m_s:
         return (f"{sc.robot.speed_m_s * 60:.3g} m/min is beyond the motor's maximum of {max(vmax, 0) * 60:.3g} m/min "
                 f"at the wire's steepest slope ({np.degrees(steepest):.1f} deg) on a "
                 f"{sc.converters.boost_output_v:g} V rail")
     return None
-
 
 
 #: The robot keys that shape the speed loop's response.
@@ -47,6 +46,7 @@ class _ConstantSlope:
         self.slope_rad = slope_rad
 
     def slope_at(self, s: Any) -> Any:
+        """The slope [rad] at arc length ``s`` (the same everywhere)."""
         return self.slope_rad if np.ndim(s) == 0 else np.full(np.shape(s), self.slope_rad)
 
 
@@ -58,17 +58,17 @@ def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
     climb and descent, both ways, so that gains that cannot do it fail before the run.
     """
     try:
-        geom = WireGeometry.from_wire(sc.wire)
+        geometry = WireGeometry.from_wire(sc.wire)
     except ValueError:
         return None  # the wire's own check reports it
-    slopes = geom.slope_at(np.linspace(0.0, geom.length_m, 61))
-    lo, hi = float(np.min(slopes)), float(np.max(slopes))
-    candidates = {lo, hi} | ({0.0} if lo <= 0.0 <= hi else set())
-    p = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
+    slopes = geometry.slope_at(np.linspace(0.0, geometry.length_m, 61))
+    descent, climb = float(np.min(slopes)), float(np.max(slopes))
+    candidates = {descent, climb} | ({0.0} if descent <= 0.0 <= climb else set())
+    motor_params = motor.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
     for theta in sorted(candidates):
-        for d in (1.0, -1.0):
+        for direction in (1.0, -1.0):
             try:
-                motor.move_profile(1.0, 1.0 + 0.01 * d, _ConstantSlope(theta), p)
+                motor.move_profile(1.0, 1.0 + 0.01 * direction, _ConstantSlope(theta), motor_params)
             except ValueError as exc:
                 if "did not finish" in str(exc) or "stall" in str(exc) or "cannot move" in str(exc):
                     key = "speed_m_s"
@@ -101,6 +101,18 @@ def _po_step_problem(sc: Scenario, simulate: bool = True) -> str | None:
 
 
 def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
+    """Every problem of the scenario that spans sections or needs the physics, as (dotted key, message).
+
+    Parameters
+    ----------
+    sc : Scenario
+        A scenario the schema has validated.
+
+    Returns
+    -------
+    list of (str, str)
+        Empty for a sound scenario.
+    """
     bad: list[tuple[str, str]] = []
     if sc.simulation.duration_days * 86400.0 < sc.simulation.step_s:
         bad.append(("simulation.duration_days", f"shorter than one grid step (simulation.step_s = "
@@ -152,12 +164,12 @@ def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     if sc.policy.reinit_step_m > sc.wire.length_m or sc.policy.initial_step_m > sc.wire.length_m:
         key = "policy.initial_step_m" if sc.policy.initial_step_m > sc.wire.length_m else "policy.reinit_step_m"
         bad.append((key, "a search step longer than the wire cannot be taken"))
-    for i, st in enumerate(sc.mission.stations):
-        if st.position_m > sc.wire.length_m:
+    for i, station in enumerate(sc.mission.stations):
+        if station.position_m > sc.wire.length_m:
             bad.append((f"mission.stations.{i}.position_m", f"must lie on the wire (0 to wire.length_m = "
                                                             f"{sc.wire.length_m:g})"))
-    for i, f in enumerate(sc.faults):
-        if f.kind == "battery_fade" and sc.battery.fade_per_full_cycle > 0:
+    for i, fault in enumerate(sc.faults):
+        if fault.kind == "battery_fade" and sc.battery.fade_per_full_cycle > 0:
             bad.append((f"faults.{i}.kind", "a battery_fade fault cannot be combined with "
                                             "battery.fade_per_full_cycle > 0 (choose one fade model)"))
     return bad

@@ -16,7 +16,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ScenarioError
-from ..schema.scenario import Scenario, field_model
+from ..schema.scenario import FAULT_KINDS, Scenario, Station, field_model
 from .checks import cross_checks
 
 #: Deeper nesting than this is an error (no scenario key is nested more than four deep); it keeps
@@ -151,18 +151,15 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
 
 def _list_item_model(name: str, item: dict[str, Any]) -> type[BaseModel] | None:
     """The schema of an entry of the list section ``name`` (the faults: by the entry's kind)."""
-    from ..schema.scenario import FAULT_KINDS
-
     if name == "faults":
         return FAULT_KINDS.get(item.get("kind"))
     if name == "stations":
-        from ..schema.scenario import Station
-
         return Station
     return None
 
 
 def validation_error(source: str, exc: ValidationError) -> ScenarioError:
+    """pydantic's first error as one line: the dotted key, the validator's sentence, the value given."""
     err = exc.errors(include_url=False)[0]
     key = ".".join(str(p) for p in err["loc"]) or None
     msg = err["msg"]
@@ -178,6 +175,24 @@ def validation_error(source: str, exc: ValidationError) -> ScenarioError:
 
 
 def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
+    """Validate ``data`` (the schema, then :func:`raccoonsim.config.checks.cross_checks`).
+
+    Parameters
+    ----------
+    data : Any
+        The scenario's sections, as read from YAML (None: every default).
+    source : str
+        Where the data came from, for the error.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        The first problem, naming ``source`` and the dotted key.
+    """
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -193,6 +208,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
+    """The scenario file's mapping of sections (duplicate keys and unreadable files are a :class:`ScenarioError`)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -221,6 +237,8 @@ PVLIB_DATA_PREFIX = "pvlib:"
 
 
 def resolve_path(data: dict[str, Any], key: str, base: Path) -> None:
+    """Make the path at the dotted ``key`` of ``data`` absolute, relative to ``base`` (``pvlib:NAME``:
+    pvlib's data folder), in place."""
     section, _, name = key.partition(".")
     node = data.get(section)
     if isinstance(node, dict) and isinstance(node.get(name), str) and node[name].strip():
@@ -230,8 +248,8 @@ def resolve_path(data: dict[str, Any], key: str, base: Path) -> None:
 
             node[name] = str(Path(pvlib.__file__).parent / "data" / text[len(PVLIB_DATA_PREFIX):])
             return
-        p = Path(text).expanduser()
-        node[name] = str(p if p.is_absolute() else (base / p).resolve())
+        given = Path(text).expanduser()
+        node[name] = str(given if given.is_absolute() else (base / given).resolve())
 
 
 def check_input_files(sc: Scenario, source: str) -> None:
@@ -258,7 +276,26 @@ def check_input_files(sc: Scenario, source: str) -> None:
 
 def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
                   days: float | None = None) -> Scenario:
-    """Read, override, validate. ``days`` is the CLI's ``--days`` shortcut."""
+    """Read, override, validate.
+
+    Parameters
+    ----------
+    path : str or Path
+        The scenario's YAML file.
+    overrides : sequence of str
+        ``--set dotted.key=value`` overrides, applied in order.
+    days : float, optional
+        The CLI's ``--days`` shortcut for ``simulation.duration_days`` [d].
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file (or the flag a bad value came from) and the dotted key.
+    """
     data = copy.deepcopy(read_yaml(path))
     for key in PATH_KEYS:
         resolve_path(data, key, Path(path).resolve().parent)

@@ -34,7 +34,7 @@ from .loading import (
     read_yaml,
     scenario_from_dict,
 )
-from ..schema.scenario import Scenario, field_model
+from ..schema.scenario import Scenario, Station, field_model
 
 
 # ---- the sweep file ----------------------------------------------------------------------
@@ -69,8 +69,6 @@ def key_type(key: str) -> type | None:
     parts = key.split(".")
     for i, part in enumerate(parts[:-1]):
         if part.isdigit() and i > 0:  # an entry of a list section (mission.stations.0.interval_s)
-            from ..schema.scenario import Station
-
             model = Station if parts[i - 1] == "stations" else None
             continue
         if model is None or part not in model.model_fields:
@@ -81,8 +79,8 @@ def key_type(key: str) -> type | None:
         model = inner
     if model is None or parts[-1] not in model.model_fields:
         return None
-    ann = model.model_fields[parts[-1]].annotation
-    kinds = {a for a in (get_args(ann) or (ann,)) if a is not type(None)}
+    annotation = model.model_fields[parts[-1]].annotation
+    kinds = {a for a in (get_args(annotation) or (annotation,)) if a is not type(None)}
     if kinds == {int}:
         return int
     if float in kinds and kinds <= {int, float}:
@@ -92,18 +90,21 @@ def key_type(key: str) -> type | None:
 
 @dataclass(frozen=True)
 class Axis:
+    """One axis of a sweep: a key and its values (or, sampled only, an interval)."""
+
     key: str
     values: tuple[Any, ...] | None  # a list, or a range with num/step
     interval: tuple[float, float] | None = None  # a bare {start, stop}: random sampling only
 
 
-def _range_values(r: Range) -> tuple[float, ...]:
-    if r.num is not None:
-        vals = np.linspace(r.start, r.stop, r.num)
+def _range_values(value_range: Range) -> tuple[float, ...]:
+    """The values of a range: ``num`` evenly spaced from start to stop, or start + k step up to stop."""
+    if value_range.num is not None:
+        values = np.linspace(value_range.start, value_range.stop, value_range.num)
     else:
-        n = math.floor((r.stop - r.start) / r.step + 1e-9) + 1
-        vals = r.start + r.step * np.arange(n)
-    return tuple(float(np.round(v, 12)) for v in vals)  # 0.1 + 2 * 0.1 is 0.3, not 0.30000000000000004
+        n = math.floor((value_range.stop - value_range.start) / value_range.step + 1e-9) + 1
+        values = value_range.start + value_range.step * np.arange(n)
+    return tuple(float(np.round(v, 12)) for v in values)  # 0.1 + 2 * 0.1 is 0.3, not 0.30000000000000004
 
 
 def _axis(source: str, key: str, raw: Any, sampled: bool) -> Axis:
@@ -157,8 +158,8 @@ def replicate_seed(base_seed: int, replicate: int) -> int:
     """
     if replicate == 0:
         return int(base_seed)
-    ss = np.random.SeedSequence(int(base_seed), spawn_key=(int(replicate),))
-    return int(ss.generate_state(1, dtype=np.uint32)[0])
+    seed_sequence = np.random.SeedSequence(int(base_seed), spawn_key=(int(replicate),))
+    return int(seed_sequence.generate_state(1, dtype=np.uint32)[0])
 
 
 def run_id(scenario: dict[str, Any]) -> str:
@@ -170,6 +171,8 @@ def run_id(scenario: dict[str, Any]) -> str:
 # ---- the plan: every run, validated ---------------------------------------------------------
 @dataclass(frozen=True)
 class PlannedRun:
+    """One run of a sweep: its id, the values of the axes, its replicate and its scenario."""
+
     run_id: str
     params: dict[str, Any]
     replicate: int
@@ -179,6 +182,8 @@ class PlannedRun:
 
 @dataclass
 class Plan:
+    """Every run a sweep file asks for, validated."""
+
     source: str
     scenario_path: Path
     spec: SweepSpec

@@ -38,22 +38,24 @@ class Oracle(PolicyBase):
         self.plans: list[Plan] = []
 
     def _cost(self, x0: float, x1: float) -> tuple[float, float]:
+        """The world's move cost from ``x0`` to ``x1``, memoised."""
         key = (x0, x1)
         if key not in self._costs:
             self._costs[key] = self.world.move_cost(x0, x1)
         return self._costs[key]
 
     def plan(self) -> tuple[Plan, float]:
+        """Plan from now to the end of today's field on the true harvest: (the plan, the day's start [s])."""
         now = self.world.now_s()
-        fd = self.world.day_field(now)
-        pos = np.asarray(fd.positions_m)
-        dx = float(pos[-1] - pos[0]) / (pos.size - 1)
-        h = np.asarray(self.world.harvest_w(np.asarray(fd.pv_mpp_w)), dtype=float)
-        t_end = fd.t0_s + fd.n_steps * fd.step_s
-        plan = plan_day(h, fd.step_s, dx, now - fd.t0_s, t_end - fd.t0_s, self.position_m, self.grid_m,
+        day = self.world.day_field(now)
+        positions = np.asarray(day.positions_m)
+        dx = float(positions[-1] - positions[0]) / (positions.size - 1)
+        harvest = np.asarray(self.world.harvest_w(np.asarray(day.pv_mpp_w)), dtype=float)
+        t_end = day.t0_s + day.n_steps * day.step_s
+        plan = plan_day(harvest, day.step_s, dx, now - day.t0_s, t_end - day.t0_s, self.position_m, self.grid_m,
                         self.p.oracle_epoch_s, self._cost)
         self.plans.append(plan)
-        return plan, fd.t0_s
+        return plan, day.t0_s
 
     def _wait_until(self, t_s: float):
         dt = t_s - self.world.now_s()
