@@ -30,6 +30,7 @@ class _ScenarioLoader(yaml.SafeLoader):
     _depth = 0
 
     def compose_node(self, parent, index):
+        """PyYAML's node composer, counting the depth."""
         if self._depth >= MAX_YAML_DEPTH:
             mark = self.peek_event().start_mark
             raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_YAML_DEPTH} levels", mark)
@@ -40,6 +41,7 @@ class _ScenarioLoader(yaml.SafeLoader):
             self._depth -= 1
 
     def construct_mapping(self, node, deep=False):
+        """PyYAML's mapping constructor, refusing a key given twice."""
         if isinstance(node, yaml.MappingNode):
             seen: set[Any] = set()
             for key_node, _ in node.value:

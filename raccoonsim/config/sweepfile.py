@@ -192,6 +192,7 @@ class Plan:
 
     @property
     def keys(self) -> list[str]:
+        """The swept dotted keys."""
         return list(self.spec.grid)
 
 

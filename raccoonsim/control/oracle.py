@@ -58,11 +58,13 @@ class Oracle(PolicyBase):
         return plan, day.t0_s
 
     def _wait_until(self, t_s: float):
+        """Wait until ``t_s`` [s] (nothing if it has passed)."""
         dt = t_s - self.world.now_s()
         if dt > 1e-9:
             yield Wait(dt)
 
     def run(self) -> PolicyGen:
+        """Plan the day, make its moves at their epochs, and plan again at the next day's first wake."""
         while True:
             plan, origin = self.plan()
             self.state = State.HOLD

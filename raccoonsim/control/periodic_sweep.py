@@ -28,12 +28,14 @@ class PeriodicSweep(PolicyBase):
         self.sweeps = 0
 
     def _reading_at(self, target_m: float):
+        """Move to ``target_m``, wait ``wait_s`` and read; returns the reading [W]."""
         yield from self._move(target_m)
         yield Wait(self.p.wait_s)
         p = yield from self._measure()
         return p
 
     def sweep(self, p0_w: float):
+        """Read along the whole wire from its nearer end every ``sweep_step_m`` and park at the best reading."""
         self.state = State.SWEEP
         self.sweeps += 1
         L = self.length_m
@@ -57,6 +59,7 @@ class PeriodicSweep(PolicyBase):
         self.state = State.HOLD
 
     def run(self) -> PolicyGen:
+        """Sleep while the reading is at or below ``power_threshold_w``; else sweep, then park ``sweep_period_s``."""
         while True:
             p0 = yield from self._measure()
             if p0 <= self.p.power_threshold_w:

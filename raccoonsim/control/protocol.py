@@ -28,6 +28,8 @@ from ..schema.scenario import Policy as PolicyParams
 
 
 class State(str, Enum):
+    """What the policy is doing (the ``state`` column of the events)."""
+
     STARTUP = "startup"
     SLEEP = "sleep"
     HOLD = "hold"
@@ -39,16 +41,20 @@ class State(str, Enum):
 
 @dataclass(frozen=True)
 class Measure:
-    pass
+    """Ask for a reading of the panel power; the reply is the power [W], or None if the sensor failed."""
 
 
 @dataclass(frozen=True)
 class Move:
+    """Ask to move to ``target_m`` [m from anchor A]; the reply is the position reached [m]."""
+
     target_m: float
 
 
 @dataclass(frozen=True)
 class Wait:
+    """Ask to wait ``duration_s`` [s]."""
+
     duration_s: float
 
 
@@ -58,6 +64,8 @@ PolicyGen = Generator[Command, object, None]
 
 @dataclass(frozen=True)
 class Decision:
+    """One row of the events table: what the policy decided, in which state, and its bookkeeping."""
+
     decision: str
     state: str
     position_m: float
@@ -68,11 +76,15 @@ class Decision:
     inertia: float
 
     def as_row(self) -> dict:
+        """The decision as a dict of its fields."""
         # the fields are scalars and strings: a shallow copy (asdict deep-copies, 40 us a row)
         return dict(self.__dict__)
 
 
 class PolicyBase:
+    """What every policy shares: its parameters (``p``), the wire, its position and state, the
+    events it records, and the helpers that yield the protocol's requests."""
+
     def __init__(self, params: PolicyParams, length_m: float, start_m: float):
         self.p = params
         self.length_m = float(length_m)

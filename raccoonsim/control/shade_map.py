@@ -341,6 +341,7 @@ class ShadeMap(PolicyBase):
         return False, p_here
 
     def run(self) -> PolicyGen:
+        """Read, learn, then sleep, explore or follow the plan (see the class docstring)."""
         best_share = 0.0  # the best share (reading / ceiling) since the last move
         plan, origin, prediction, moves = None, 0.0, None, []
         held = 0

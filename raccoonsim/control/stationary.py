@@ -9,6 +9,7 @@ class Stationary(PolicyBase):
     """Never moves; wakes every ``check_period_s`` to take a reading (for the record)."""
 
     def run(self) -> PolicyGen:
+        """Hold, reading every ``check_period_s``."""
         self.state = State.HOLD
         while True:
             p0 = yield from self._measure()

@@ -57,6 +57,7 @@ class PaperSTS(PolicyBase):
         self._record("sleep", p0_w)
 
     def to_hold(self, p0_w: float) -> None:
+        """Stay: the reading is close enough to G_best."""
         self.state = State.HOLD
         self._record("hold", p0_w)
 
@@ -74,6 +75,9 @@ class PaperSTS(PolicyBase):
 
     # -- the search (the gray block) ------------------------------------------------------
     def search(self, p0_w: float):
+        """The search: steps of step * I along the direction (paper eq. 2), reversing and damping I
+        when the power falls (eq. 3), until the step is below ``min_step_m``; then back to the best
+        position seen."""
         self.state = State.SEARCH
         self.searches += 1
         self.g_best_w, self.x_best_m = p0_w, self.position_m
@@ -108,6 +112,7 @@ class PaperSTS(PolicyBase):
         self.state = State.HOLD
 
     def run(self) -> PolicyGen:
+        """Every ``check_period_s``: sleep in the dark, search on condition A, else hold."""
         while True:
             p0 = yield from self._measure()
             if p0 <= self.p.power_threshold_w:

@@ -61,6 +61,7 @@ class WeatherRecords:
 
     @property
     def has_beam(self) -> bool:
+        """Whether the file gives DNI for any record."""
         return bool(np.isfinite(self.dni_w_m2).any())
 
 
