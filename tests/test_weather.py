@@ -597,3 +597,28 @@ def test_epw_file_is_read_and_its_hours_land_right(tmp_path):
         assert means[hour_end - 1] == pytest.approx(written, rel=0.02), hour_end
     # the bright hour's own mean is lifted well above its neighbours
     assert means[14] > 1.5 * means[12]
+
+
+# ---- 12. the readers: one shape for every format -----------------------------------------------
+def test_every_reader_returns_the_same_columns_indexed_by_interval_start(tmp_path):
+    from raccoonsim.environment import weather_files as wf
+
+    tm2 = os.path.join(os.path.dirname(pvlib.__file__), "data", "12839.tm2")
+    csv = tmp_path / "w.csv"
+    csv.write_text("time,ghi,temp_air\n2025-06-15 10:00,500,21\n2025-06-15 11:00,600,22\n")
+    read = {"tmy3": wf.read_tmy3(TMY3), "tmy2": wf.read_tmy2(tm2), "csv": wf.read_csv(csv, "ending", TZ)}
+    for fmt, (data, meta) in read.items():
+        assert tuple(data.columns) == wf.WEATHER_COLUMNS, fmt
+        assert str(data.index.tz) == "UTC" and meta["interval_s"] == 3600.0, fmt
+        assert set(meta) == {"interval_s", "utc_offset_s", "latitude", "longitude", "altitude"}, fmt
+    # TMY3: pvlib's first row is labelled 01:00 local (hour-ending), so its interval starts at 00:00
+    tmy3, meta = read["tmy3"]
+    assert meta["utc_offset_s"] == -5 * 3600.0 and meta["latitude"] == pytest.approx(36.1, abs=0.1)
+    assert tmy3.index[0].tz_convert(TZ).hour == 0
+    # TMY2 stores tenths: the reader gives degC and m/s
+    raw, _ = pvlib.iotools.read_tmy2(tm2)
+    assert read["tmy2"][0]["temp_air"].iloc[0] == pytest.approx(raw["DryBulb"].iloc[0] / 10.0)
+    # CSV: hour-ending 10:00 local is the interval from 09:00; a missing column is NaN
+    data, meta = read["csv"]
+    assert data.index[0] == pd.Timestamp("2025-06-15 09:00", tz=TZ) and meta["latitude"] is None
+    assert data["ghi"].tolist() == [500.0, 600.0] and data["dni"].isna().all()
