@@ -29,8 +29,9 @@ Stochastic clouds (``weather.model: clouds``)
     model of Morf 2011, Solar Energy 85(7), doi:10.1016/j.solener.2011.03.018). The hourly
     states for the whole run are drawn up front (a few bytes an hour); the within-hour
     switching and noise of each day come from that day's own child seed, so a day's sky does
-    not depend on which days were computed before it. :func:`calibrate_clouds` estimates
-    the parameters from a TMY file; the defaults are its result for pvlib's Greensboro TMY3.
+    not depend on which days were computed before it (the processes:
+    :mod:`.cloud_processes`). :func:`calibrate_clouds` estimates the parameters from a TMY
+    file; the defaults are its result for pvlib's Greensboro TMY3.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ import pvlib
 from ..schema.scenario import Clouds, Scenario
 from . import solar
 from .solar import SunSky
+from .cloud_processes import markov_states, stationary_distribution, sun_visible  # noqa: F401
 from .weather_files import (CSV_COLUMNS, WeatherRecords, check_coverage, detect_format, load_records,  # noqa: F401
                             read_weather)
 
@@ -342,102 +344,6 @@ def decompose_dni(ghi: np.ndarray, zenith_deg: np.ndarray, times: pd.DatetimeInd
     else:
         dni = pvlib.irradiance.erbs(ghi, zenith_deg, times)["dni"]
     return np.nan_to_num(np.asarray(dni, dtype=float), nan=0.0)
-
-
-# ---- the cloud processes ------------------------------------------------------------------------
-def markov_states(transition: np.ndarray, n: int, rng: np.random.Generator, start: int | None = None) -> np.ndarray:
-    """``n`` states of a Markov chain: state k+1 is the first j with u_k < sum_{i<=j} P[s_k, i].
-
-    Parameters
-    ----------
-    transition : numpy.ndarray
-        Transition matrix P (rows sum to 1) [-].
-    n : int
-        Number of states to draw.
-    rng : numpy.random.Generator
-        Source of the uniform draws u_k.
-    start : int, optional
-        The first state; default drawn from the stationary distribution.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``n`` states (int8).
-    """
-    P = np.asarray(transition, dtype=float)
-    cumulative = np.cumsum(P, axis=1)
-    cumulative[:, -1] = 1.0
-    if start is None:
-        start = int(np.searchsorted(np.cumsum(stationary_distribution(P)), rng.random(), side="right"))
-    uniforms = rng.random(n)
-    out = np.empty(n, dtype=np.int8)
-    state = min(start, P.shape[0] - 1)
-    for i in range(n):  # a few thousand hourly draws; a loop is clearer than any trick
-        out[i] = state
-        state = min(int(np.searchsorted(cumulative[state], uniforms[i], side="right")), P.shape[0] - 1)
-    return out
-
-
-def stationary_distribution(transition: np.ndarray) -> np.ndarray:
-    """The stationary distribution pi of a Markov chain: pi P = pi, sum(pi) = 1.
-
-    The left eigenvector of P for the eigenvalue nearest 1, normalised.
-
-    Parameters
-    ----------
-    transition : numpy.ndarray
-        Transition matrix P [-].
-
-    Returns
-    -------
-    numpy.ndarray
-        pi [-].
-    """
-    P = np.asarray(transition, dtype=float)
-    w, v = np.linalg.eig(P.T)
-    pi = np.real(v[:, np.argmin(np.abs(w - 1.0))])
-    return pi / pi.sum()
-
-
-def sun_visible(n: int, step_s: float, sun_fraction: float, cycle_s: float, rng: np.random.Generator) -> np.ndarray:
-    """Two-state (visible / obscured) sun at ``n`` steps (Morf 2011): exponential dwell times with
-    means ``f * cycle`` and ``(1 - f) * cycle``; the start is visible with probability ``f``.
-
-    Parameters
-    ----------
-    n : int
-        Number of steps.
-    step_s : float
-        Step length [s]; a step is visible if its centre falls in a visible dwell.
-    sun_fraction : float
-        f, the mean fraction of the time the sun is visible [-].
-    cycle_s : float
-        Mean length of one visible-plus-obscured cycle [s].
-    rng : numpy.random.Generator
-        Source of the dwell times.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``n`` booleans, True where the sun is visible.
-    """
-    if sun_fraction >= 1.0:
-        return np.ones(n, dtype=bool)
-    if sun_fraction <= 0.0:
-        return np.zeros(n, dtype=bool)
-    means = (sun_fraction * cycle_s, (1.0 - sun_fraction) * cycle_s)
-    total = n * step_s
-    out = np.zeros(n, dtype=bool)
-    t = 0.0
-    visible = rng.random() < sun_fraction
-    centres = np.arange(n) * step_s + step_s / 2.0
-    while t < total:
-        dwell = rng.exponential(means[0] if visible else means[1])
-        if visible:
-            out[(centres >= t) & (centres < t + dwell)] = True
-        t += dwell
-        visible = not visible
-    return out
 
 
 def calibrate_clouds(path: str | Path, linke_turbidity: float = 3.0, clear_above: float = 0.8,
