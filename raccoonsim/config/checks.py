@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..hardware import motor
+from ..hardware.sensors import SHUNT_FS_GAIN1_V
 from ..hardware.mppt import SETTLE_BAND, MpptParams, iv_curve
 from ..hardware.wire import WireGeometry
 from ..hardware.wire import check as wire_check
@@ -100,6 +101,27 @@ def _po_step_problem(sc: Scenario, simulate: bool = True) -> str | None:
     return None
 
 
+def _sensor_range_problem(sc: Scenario) -> str | None:
+    """The INA219 in series with the panel must carry and read the panel's current.
+
+    Its shunt-voltage range is +-40 mV x PGA gain (datasheet SBOS448G), so it reads currents up
+    to I_fs = V_fs / R_shunt. The panel's current at its maximum power point at STC, I_mp =
+    P_stc / V_mp (the CEC curve of ``panel.cec_module`` scaled to ``panel.peak_power_w``), must
+    not exceed it: beyond it every bright reading saturates (the policies see a constant), and
+    the shunt's I^2 R would exceed what the panel delivers once I R > V_mp.
+    """
+    if sc.sensor.model != "ina219":
+        return None
+    curve = iv_curve(sc.panel.cec_module, 1000.0, 25.0, sc.panel.peak_power_w)
+    i_fs = SHUNT_FS_GAIN1_V * sc.sensor.pga_gain / sc.sensor.shunt_ohm
+    if curve.i_mp_a > i_fs:
+        return (f"the panel's current at its maximum power point ({curve.i_mp_a:.3g} A at {curve.v_mp_v:.3g} V, "
+                f"1000 W/m2) exceeds the INA219's range of {i_fs:.3g} A (+-{SHUNT_FS_GAIN1_V * sc.sensor.pga_gain * 1000:g} mV "
+                f"over sensor.shunt_ohm = {sc.sensor.shunt_ohm:g} ohm): every bright reading would saturate; give a "
+                f"smaller sensor.shunt_ohm (at most {SHUNT_FS_GAIN1_V * sc.sensor.pga_gain / curve.i_mp_a:.3g} ohm)")
+    return None
+
+
 def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     """Every problem of the scenario that spans sections or needs the physics, as (dotted key, message).
 
@@ -147,6 +169,9 @@ def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     po_problem = _po_step_problem(sc, simulate=not bad)  # the simulation only for an otherwise sound scenario
     if po_problem:
         bad.append(("mppt.po_step_v", po_problem))
+    sensor_problem = _sensor_range_problem(sc)
+    if sensor_problem:
+        bad.append(("panel.peak_power_w", sensor_problem))
     if sc.weather.model == "file" and not sc.weather.path:
         bad.append(("weather.path", "weather.model is file: give the weather file's path"))
     if sc.canopy.source == "file":
