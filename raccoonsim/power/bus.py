@@ -69,20 +69,20 @@ class PowerBus:
         self.step_s = sc.simulation.step_s
         self.end_s = pfield.end_s
         self.n_total = pfield.total_steps
-        self.bp = bat.BatteryParams.from_scenario(sc.battery)
-        self.mp = mppt_mod.MpptParams.from_scenario(sc.mppt, sc.panel)
+        self.battery_params = bat.BatteryParams.from_scenario(sc.battery)
+        self.mppt_params = mppt_mod.MpptParams.from_scenario(sc.mppt, sc.panel)
         self.sensor = sensors.Ina219.from_scenario(sc.sensor, sensor_rng if sensor_rng is not None
                                                    else np.random.default_rng(0))
         self.boost, self.buck = conv.from_scenario(sc.converters, sc.battery)
         self.loads = LoadDraw(self.buck, self.boost)
-        self.chain = PanelChain(self.mp, self.sensor.params)
+        self.chain = PanelChain(self.mppt_params, self.sensor.params)
         self.logic_w = sc.loads.logic_w
         self.payload_w = 0.0  # the mission's payload or radio now, at the logic rail
         self.wire = wire if wire is not None else WireGeometry.from_wire(sc.wire)
         self.moves = MoveProfiles(self.wire)
         self.wire_field = FieldAlongWire(pfield.positions_m)
         self.recorder = DayRecorder(pfield, self.step_s, on_day)
-        self.bstate = bat.BatteryState.initial(self.bp, sc.battery.initial_soc)
+        self.bstate = bat.BatteryState.initial(self.battery_params, sc.battery.initial_soc)
         self.bstate0 = self.bstate
         self.soc = sc.battery.initial_soc
         self.soc0 = self.soc
@@ -96,7 +96,7 @@ class PowerBus:
         self._label = State.STARTUP.value
         self.ledger = Ledger()
         self.min_soc = self.soc
-        self.min_voltage_v = float(bat.terminal_voltage_v(self.bstate, 0.0, self.bp))
+        self.min_voltage_v = float(bat.terminal_voltage_v(self.bstate, 0.0, self.battery_params))
         self.brownouts = 0
         self.boots = 0  # restarts after a brownout; the controller reboots its policy on a change
         self.brownout_s = 0.0
@@ -222,7 +222,7 @@ class PowerBus:
     def fade_capacity(self, factor: float, t_s: float) -> None:
         """Set the pack's capacity to ``factor`` of its new capacity (a ``battery_fade`` fault),
         keeping the SOC as a fraction: the charge the lost capacity held is a battery loss."""
-        q = self.bp.capacity_ah * factor
+        q = self.battery_params.capacity_ah * factor
         st = self.bstate
         if q >= st.capacity_ah - 1e-15:
             return
@@ -230,7 +230,7 @@ class PowerBus:
             self.deferred_path.stop()
         self.lookahead.stop()
         faded = dataclasses.replace(st, capacity_ah=q)
-        self.ledger.book_fade(bat.stored_energy_j(st, self.bp) - bat.stored_energy_j(faded, self.bp))
+        self.ledger.book_fade(bat.stored_energy_j(st, self.battery_params) - bat.stored_energy_j(faded, self.battery_params))
         self.bstate = faded
         self.record_event(t_s, "battery_fade")
 
@@ -247,7 +247,7 @@ class PowerBus:
     def true_panel_w(self, t_s: float, available_w: float | None = None) -> float:
         """The panel power now [W], unsettled if the MPPT has not caught up since the last move."""
         return float(mppt_mod.unsettled_power_w(self.settle_from_w, self.tracked_w(t_s, available_w),
-                                                t_s - self.settle_t_s, self.mp.settling_s))
+                                                t_s - self.settle_t_s, self.mppt_params.settling_s))
 
     def measure(self, t_s: float) -> float | None:
         """What the policy reads: the INA219's power reading of the (maybe unsettled) panel power.

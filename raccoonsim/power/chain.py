@@ -58,17 +58,17 @@ class PanelChain:
             the tracker's panel power [W], the panel's voltage [V] (0 in the dark), the shunt's
             loss [W] and the charger's output toward the battery [W].
         """
-        mp = self.mppt
+        tracker = self.mppt
         scalar = np.ndim(available) == 0
-        panel = mppt_mod.tracked_power_at_w(available, mp)
+        panel = mppt_mod.tracked_power_at_w(available, tracker)
         if scalar:
             panel = float(panel)
-            v_panel = float(mp.panel_voltage_at(available)) if panel > 0 else 0.0
+            v_panel = float(tracker.panel_voltage_at(available)) if panel > 0 else 0.0
         else:
             panel = np.asarray(panel, dtype=float)
-            v_panel = np.where(panel > 0, np.asarray(mp.panel_voltage_at(available), dtype=float), 0.0)
+            v_panel = np.where(panel > 0, np.asarray(tracker.panel_voltage_at(available), dtype=float), 0.0)
         shunt = sensors.shunt_loss_w(panel, v_panel, self.sensor_params)
-        return panel, v_panel, shunt, mppt_mod.battery_side_w(panel - shunt, mp.charger_efficiency)
+        return panel, v_panel, shunt, mppt_mod.battery_side_w(panel - shunt, tracker.charger_efficiency)
 
     def charger_loss_w(self, panel_w, shunt_w):
         """The charger's loss [W] for the panel power and shunt loss given (floats or arrays)."""

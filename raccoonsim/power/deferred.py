@@ -103,19 +103,19 @@ class Deferred:
         """Set the bound from the pack's state now; True (and deferred integration entered) if it
         leaves room."""
         b = self.bus
-        bp, st = b.bp, b.bstate
+        params, st = b.battery_params, b.bstate
         v_ok = max(b.boost.min_input_v, b.buck.min_input_v) + self.MARGIN_V
         i_cap = self.p_cap_w / v_ok
         rc_low = 0.0
-        r_sum = bp.r0_ohm
-        for v_k, r_k in zip(st.v_rc, bp.rc_resistance_ohm):
+        r_sum = params.r0_ohm
+        for v_k, r_k in zip(st.v_rc, params.rc_resistance_ohm):
             if r_k > 0.0:
                 rc_low += min(v_k, -r_k * i_cap)
                 r_sum += r_k
 
         def safe(soc: float) -> bool:
-            ocv = bat._ocv(soc, bp)
-            return ocv - i_cap * bp.r0_ohm + rc_low >= v_ok and i_cap * r_sum <= 0.4 * ocv
+            ocv = bat._ocv(soc, params)
+            return ocv - i_cap * params.r0_ohm + rc_low >= v_ok and i_cap * r_sum <= 0.4 * ocv
 
         if st.soc <= self.MIN_SOC or not safe(st.soc):
             return False
@@ -128,8 +128,8 @@ class Deferred:
                 else:
                     lo = mid
             lo = hi
-        throughput_day_ah = (bp.max_charge_current_a + i_cap) * 86400.0 / 3600.0
-        q_ah = max(st.capacity_ah - 0.5 * bp.fade_per_full_cycle * throughput_day_ah, 1e-9)
+        throughput_day_ah = (params.max_charge_current_a + i_cap) * 86400.0 / 3600.0
+        q_ah = max(st.capacity_ah - 0.5 * params.fade_per_full_cycle * throughput_day_ah, 1e-9)
         # energy per unit SOC: at SOC s (>= lo) the terminal voltage is >= v_min(s) = OCV(s) -
         # i_cap R0 + rc_low (>= v_ok), so drawing the SOC from s0 down to lo delivers at least
         # E = 3600 Q integral_lo^s0 v_min(s) ds; the room is counted in SOC at that mean voltage
@@ -138,16 +138,16 @@ class Deferred:
         # scaled by v_min(s0) / mean so that e / q + sd t < room still proves
         # e + sd t v_min(s0) 3600 Q < E
         room = st.soc - lo
-        shift = rc_low - i_cap * bp.r0_ohm
-        v_lo = bat._ocv(lo, bp) + shift
-        v_top = bat._ocv(st.soc, bp) + shift
-        v_mean = (max(bat._ocv_integral(st.soc, bp) - bat._ocv_integral(lo, bp), 0.0) / room + shift
+        shift = rc_low - i_cap * params.r0_ohm
+        v_lo = bat._ocv(lo, params) + shift
+        v_top = bat._ocv(st.soc, params) + shift
+        v_mean = (max(bat._ocv_integral(st.soc, params) - bat._ocv_integral(lo, params), 0.0) / room + shift
                   if room > 0.0 else v_lo)  # (no room: safe only at the SOC itself)
         # (the OCV table rises with SOC: the mean lies in [v_lo, v_top]; clamped there against
         # the round-off of a difference of integrals over a tiny room)
         v_mean = max(min(v_mean, v_top), v_lo, v_ok)
         self.energy_per_soc_j = v_mean * 3600.0 * q_ah
-        self.self_discharge_per_s = bp.self_discharge_per_month / bat.SECONDS_PER_MONTH * max(v_top / v_mean, 1.0)
+        self.self_discharge_per_s = params.self_discharge_per_month / bat.SECONDS_PER_MONTH * max(v_top / v_mean, 1.0)
         self.soc_room = room
         self.active = True
         self._reset_records(b.t_s)
@@ -275,10 +275,10 @@ class Deferred:
         panel, v_panel, shunt, charge = b.chain(available)
         floor_motor = max(b.boost.min_input_v, b.buck.min_input_v)
         floor = np.where(moving, floor_motor, b.buck.min_input_v)
-        path = run_path(b.bstate, charge - draw, dt, b.bp, floor)
+        path = run_path(b.bstate, charge - draw, dt, b.battery_params, floor)
         if path.n_done < dt.size:
             raise RuntimeError(f"internal: the deferred integration's bound failed at t = {a[path.n_done]:.1f} s")
-        eta_ch = b.mp.charger_efficiency
+        eta_ch = b.mppt_params.charger_efficiency
         lim = path.limited
         led = b.ledger
         if lim.any():  # the pack refused part of the charge: the MPPT backs off (as the step-by-step path)

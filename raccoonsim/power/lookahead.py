@@ -76,15 +76,15 @@ class LookAhead:
         # the first row alone first (one scalar step): a stretch not smooth from its start
         # (a pack at SOC 0, a CC/CV phase) is not worth the day's arrays
         charge0 = b.chain(float(b.wire_field.rows_at(pv, rows[0], j, w)))[3]
-        if probe(b.bstate, charge0 - draw, step, b.bp, floor):
+        if probe(b.bstate, charge0 - draw, step, b.battery_params, floor):
             b.smooth = False  # a limit binds right away: step by step until it no longer does
             return False
         available = b.wire_field.rows_at(pv, rows, j, w)
         panel, v_panel, shunt, charge = b.chain(available)
-        res = run_stretch(b.bstate, charge - draw, step, b.bp, v_floor=floor)
+        res = run_stretch(b.bstate, charge - draw, step, b.battery_params, v_floor=floor)
         keep = res.k_stop
         if not b.alive and keep > 0:
-            up = np.flatnonzero(res.soc[:keep] >= b.bp.restart_soc)
+            up = np.flatnonzero(res.soc[:keep] >= b.battery_params.restart_soc)
             if up.size:
                 keep = int(up[0])  # the restarting row is the scalar path's
         if keep == 0:

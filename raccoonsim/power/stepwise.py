@@ -44,12 +44,12 @@ class Stepwise:
             loads.append((logic_w, 0.0))
         if logic_w > 0:
             loads.append((0.0, 0.0))
-        for lo, mo in loads:
-            draw = b.loads.draw_w(lo, mo)
-            floor = max(b.boost.min_input_v if mo > 0 else 0.0, b.buck.min_input_v if lo > 0 else 0.0)
-            res = bat.step(b.bstate, charge_w - draw, dt_s, b.bp, v_floor=floor)
+        for logic, motor in loads:
+            draw = b.loads.draw_w(logic, motor)
+            floor = max(b.boost.min_input_v if motor > 0 else 0.0, b.buck.min_input_v if logic > 0 else 0.0)
+            res = bat.step(b.bstate, charge_w - draw, dt_s, b.battery_params, v_floor=floor)
             if res.feasible:
-                return res, lo, mo
+                return res, logic, motor
         raise RuntimeError("internal: a battery step without loads must be feasible")
 
     def advance(self, t_end_s: float, ahead: bool = True) -> None:
@@ -58,8 +58,8 @@ class Stepwise:
         b = self.bus
         step = b.step_s
         wire_field, chain, recorder = b.wire_field, b.chain, b.recorder
-        bp = b.bp
-        eta_ch = b.mp.charger_efficiency
+        battery_params = b.battery_params
+        eta_ch = b.mppt_params.charger_efficiency
         led = b.ledger
         while b.t_s < t_end_s - EPS_S:
             if ahead and b.deferred_path.start():
@@ -134,7 +134,7 @@ class Stepwise:
             b.t_s = t1
             if b.motion is not None and t1 >= b.motion.t1_s - EPS_S:
                 b.end_motion(b.motion.t1_s)  # arrived (a move ending within EPS_S of t1 ends here)
-            if not b.alive and b.soc >= bp.restart_soc:
+            if not b.alive and b.soc >= battery_params.restart_soc:
                 b.alive = True
                 b.boots += 1
                 b.state_label = "restart"

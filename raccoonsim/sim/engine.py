@@ -327,7 +327,7 @@ class Engine:
         if spec.arbitration == "energy_aware":
             bus.sync()  # the pack's state now, not the deferred integration's
             decision = arbitrate(task, env.now, bus.position_m, spec, logic_w=bus.logic_w, buck=bus.buck,
-                                 boost=bus.boost, bstate=bus.bstate, bp=bus.bp, geometry=self.wire,
+                                 boost=bus.boost, bstate=bus.bstate, battery_params=bus.battery_params, geometry=self.wire,
                                  motor=self.motor, sun=self.sun())
             if not decision.start:
                 self.mission.defer(task, env.now)
@@ -360,7 +360,7 @@ class Engine:
     # ---- what a policy may read ----------------------------------------------------------
     def _world(self, env: simpy.Environment, bus: PowerBus) -> World:
         """The oracle's read-only view: the clock, the day's true field, the harvest and the move costs."""
-        return World(lambda: float(env.now), bus.day_field_at, lambda a: mppt.tracked_power_at_w(a, bus.mp),
+        return World(lambda: float(env.now), bus.day_field_at, lambda a: mppt.tracked_power_at_w(a, bus.mppt_params),
                      self.move_cost)
 
     def _clock(self, env: simpy.Environment) -> Clock:

@@ -178,7 +178,7 @@ class Task:
 
 def arbitrate(task: Task, now_s: float, position_m: float, mission: Mission, *, logic_w: float,
               buck: conv.ConverterParams, boost: conv.ConverterParams, bstate: bat.BatteryState,
-              bp: bat.BatteryParams,
+              battery_params: bat.BatteryParams,
               geometry, motor: mot.MotorParams, sun: SunTable) -> Arbitration:
     """The energy-aware arbitration of ``task`` at ``now_s`` (the module's barrier).
 
@@ -206,7 +206,7 @@ def arbitrate(task: Task, now_s: float, position_m: float, mission: Mission, *, 
         The logic's and the motor's converters.
     bstate : raccoonsim.hardware.battery.BatteryState
         The pack's state now.
-    bp : raccoonsim.hardware.battery.BatteryParams
+    battery_params : raccoonsim.hardware.battery.BatteryParams
         The pack.
     geometry : raccoonsim.hardware.wire.WireGeometry
         The wire.
@@ -227,8 +227,8 @@ def arbitrate(task: Task, now_s: float, position_m: float, mission: Mission, *, 
     after = now_s + dur
     need_j = need_until_sun_j(float(conv.drawn_w(logic_w, buck)), after,
                               sun.next_sun_s(after, mission.sun_elevation_deg))
-    stored = bat.stored_energy_j(bstate, bp, include_rc=False)
-    reserve = 3600.0 * bat.stored_energy_wh(mission.reserve_soc, bp, bstate.capacity_ah)
+    stored = bat.stored_energy_j(bstate, battery_params, include_rc=False)
+    reserve = 3600.0 * bat.stored_energy_wh(mission.reserve_soc, battery_params, bstate.capacity_ah)
     return Arbitration(should_start(stored, task_j, need_j, reserve), stored, task_j, need_j, reserve)
 
 

@@ -48,15 +48,15 @@ def summarize(bus: PowerBus, *, name: str, policy: str, mission: dict[str, Any],
     """
     led = bus.ledger
     wh = WH_PER_J
-    stored0 = bat.stored_energy_j(bus.bstate0, bus.bp) * wh
-    stored1 = bat.stored_energy_j(bus.bstate, bus.bp) * wh
+    stored0 = bat.stored_energy_j(bus.bstate0, bus.battery_params) * wh
+    stored1 = bat.stored_energy_j(bus.bstate, bus.battery_params) * wh
     harvested = led.harvested_j * wh
     consumed = (led.logic_j + led.motor_j) * wh
     losses = (led.sensor_loss_j + led.charger_loss_j + led.converter_loss_j + led.battery_loss_j) * wh
     delta = stored1 - stored0
     err = harvested - (consumed + losses + delta)
     energy_positive = bool(bus.brownouts == 0 and bus.motor_stops == 0 and bus.min_soc > 0.0
-                           and bus.min_voltage_v > bus.bp.v_min)
+                           and bus.min_voltage_v > bus.battery_params.v_min)
     return {
         "name": name,
         "policy": policy,
@@ -84,10 +84,10 @@ def summarize(bus: PowerBus, *, name: str, policy: str, mission: dict[str, Any],
         "min_voltage_v": bus.min_voltage_v,
         "brownouts": bus.brownouts,
         "motor_undervoltage_stops": bus.motor_stops,
-        "mppt_settling_s": bus.mp.settling_s,
-        "mppt_tracking_efficiency": bus.mp.tracking_efficiency,
+        "mppt_settling_s": bus.mppt_params.settling_s,
+        "mppt_tracking_efficiency": bus.mppt_params.tracking_efficiency,
         "final_capacity_ah": bus.bstate.capacity_ah,
-        "equivalent_full_cycles": bat.equivalent_full_cycles(bus.bstate, bus.bp),
+        "equivalent_full_cycles": bat.equivalent_full_cycles(bus.bstate, bus.battery_params),
         "brownout_s": bus.brownout_s,
         "distance_m": bus.distance_m,
         "payload_wh": led.payload_j * wh,

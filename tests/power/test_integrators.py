@@ -110,7 +110,7 @@ def test_ledger_and_pack_equal_the_step_by_step_ones(runs, mode):
 def test_every_run_closes_its_energy_balance(runs):
     for mode, (bus, _, _) in runs.items():
         led = bus.ledger
-        stored = bat.stored_energy_j(bus.bstate, bus.bp) - bat.stored_energy_j(bus.bstate0, bus.bp)
+        stored = bat.stored_energy_j(bus.bstate, bus.battery_params) - bat.stored_energy_j(bus.bstate0, bus.battery_params)
         out = (led.logic_j + led.motor_j + led.sensor_loss_j + led.charger_loss_j + led.converter_loss_j
                + led.battery_loss_j + stored)
         assert abs(led.harvested_j - out) <= 1e-9 * led.harvested_j, mode

@@ -290,7 +290,7 @@ def test_energy_is_conserved_through_every_component_at_every_advance(monkeypatc
     def snapshot(b):
         led = b.ledger
         return (led.harvested_j, led.logic_j + led.motor_j, led.sensor_loss_j, led.charger_loss_j,
-                led.converter_loss_j, led.battery_loss_j, bat.stored_energy_j(b.bstate, b.bp))
+                led.converter_loss_j, led.battery_loss_j, bat.stored_energy_j(b.bstate, b.battery_params))
 
     def checked(self, t_end_s):
         before = snapshot(self)
@@ -462,7 +462,7 @@ def test_the_deferred_bound_never_lets_a_load_be_refused(monkeypatch):
         dt = e_budget / p_cap / n
         if dt <= 0:
             continue
-        path = run_path(st, np.full(n, -p_cap), dt, bus.bp, floor)
+        path = run_path(st, np.full(n, -p_cap), dt, bus.battery_params, floor)
         assert path.n_done == n, (st, p_cap, room)
         assert min(path.voltage_v.min(), path.voltage_end_v.min()) >= floor
         checked += 1
@@ -512,15 +512,15 @@ def test_the_summary_is_the_balance_of_the_buses_ledger(tmp_path):
     s = summarize(bus, name="x", policy="y", mission={"tasks_due": 3}, wall_s=1.5, complete=False)
     assert (s["name"], s["policy"], s["wall_s"], s["complete"], s["tasks_due"]) == ("x", "y", 1.5, False, 3)
     assert s["harvested_wh"] == led.harvested_j / 3600.0 == pytest.approx(res.summary["harvested_wh"], rel=1e-15)
-    stored0 = bat.stored_energy_j(bus.bstate0, bus.bp) / 3600.0
-    stored1 = bat.stored_energy_j(bus.bstate, bus.bp) / 3600.0
+    stored0 = bat.stored_energy_j(bus.bstate0, bus.battery_params) / 3600.0
+    stored1 = bat.stored_energy_j(bus.bstate, bus.battery_params) / 3600.0
     assert s["delta_stored_wh"] == pytest.approx(stored1 - stored0, rel=1e-12)
     rest = (led.logic_j + led.motor_j + led.sensor_loss_j + led.charger_loss_j + led.converter_loss_j
             + led.battery_loss_j) / 3600.0 + (stored1 - stored0)
     assert s["energy_balance_error_wh"] == pytest.approx(led.harvested_j / 3600.0 - rest, abs=1e-12)
     assert s["energy_balance_rel"] == s["energy_balance_error_wh"] / s["harvested_wh"]
     assert s["energy_positive"] == (bus.brownouts == 0 and bus.motor_stops == 0 and bus.min_soc > 0
-                                    and bus.min_voltage_v > bus.bp.v_min)
+                                    and bus.min_voltage_v > bus.battery_params.v_min)
     # the run's own summary is summarize's, with the mission's keys and the wall time
     again = summarize(bus, name=sc.name, policy=sc.policy.kind,
                       mission={k: res.summary[k] for k in ("tasks_due", "tasks_done", "task_completion",

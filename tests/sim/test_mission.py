@@ -156,7 +156,7 @@ def _hand_arbitration_case(reserve_soc=0.2, sun_at_s=30000.0):
                 sample_power_w=0.5, reserve_soc=reserve_soc, sun_elevation_deg=5.0)
     bp = bat.BatteryParams.from_scenario(Battery())
     kw = dict(logic_w=0.2, buck=ConverterParams(0.8, 5.0), boost=ConverterParams(0.8, 12.0),
-              bstate=bat.BatteryState.initial(bp, 0.5), bp=bp, geometry=WireGeometry.from_wire(Wire()),
+              bstate=bat.BatteryState.initial(bp, 0.5), battery_params=bp, geometry=WireGeometry.from_wire(Wire()),
               motor=mot.MotorParams.from_scenario(Robot()), sun=sun)
     return m, Task("uplink", None, 0.0), Task("sample", 0, 0.0), kw
 
@@ -172,8 +172,8 @@ def test_the_arbitration_by_hand():
     assert a.task_j == 37.5
     # from 10,000 s (after the uplink) to the sun at 30,000 s at 0.2 / 0.8 = 0.25 W: 5,000 J
     assert a.need_j == 5000.0
-    stored = bat.stored_energy_j(kw["bstate"], kw["bp"], include_rc=False)
-    reserve = 3600.0 * bat.stored_energy_wh(0.2, kw["bp"], kw["bstate"].capacity_ah)
+    stored = bat.stored_energy_j(kw["bstate"], kw["battery_params"], include_rc=False)
+    reserve = 3600.0 * bat.stored_energy_wh(0.2, kw["battery_params"], kw["bstate"].capacity_ah)
     assert (a.stored_j, a.reserve_j) == (stored, reserve)
     assert a.margin_wh == pytest.approx((stored - 5037.5 - reserve) / 3600.0)
     assert a.start == (stored - 5037.5 >= reserve) and a.start
