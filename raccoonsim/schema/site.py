@@ -80,7 +80,7 @@ class Clouds(Section):
     Every hour the sky is `clear`, `broken` or `overcast` (rows and columns of the transition
     matrix in that order). Within a broken hour the sun is alternately visible and obscured
     (a two-state process at the grid step, as in Morf's STSIM). The defaults were calibrated on
-    the Greensboro NC TMY3 file that ships with pvlib (`raccoonsim.weather.calibrate_clouds`).
+    the Greensboro NC TMY3 file that ships with pvlib (`raccoonsim.environment.weather.calibrate_clouds`).
     """
 
     transition_per_hour: list[list[float]] = param(
