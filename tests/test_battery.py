@@ -96,6 +96,94 @@ def test_params_from_scenario_carry_every_key():
     assert st == bat.BatteryState(0.7, (0.0, 0.0), 3.0, 0.0, True)
 
 
+# ---- the OCV table (hardware/ocv.py) ---------------------------------------------------------
+def _by_hand_integral(s: np.ndarray, v: np.ndarray, x: float) -> float:
+    """integral_0^x of the table, trapezoids summed here segment by segment (x inside the table)."""
+    total = 0.0
+    for k in range(len(s) - 1):
+        if x <= s[k]:
+            break
+        hi = min(x, s[k + 1])
+        v_hi = v[k] + (v[k + 1] - v[k]) * (hi - s[k]) / (s[k + 1] - s[k])
+        total += 0.5 * (v[k] + v_hi) * (hi - s[k])
+    return total
+
+
+def test_the_ocv_table_is_the_csv_interpolated_integrated_and_averaged():
+    """OcvTable (p.ocv) against the csv read here: OCV at and between the knots and held beyond
+    them, the exact integral (trapezoids by hand), the interval mean, the array forms and the
+    inverse."""
+    s, v_csv = _read_table()
+    ocv = _params().ocv  # the default window is the csv's: its voltages to the last bit or so
+    assert ocv.soc_knots == tuple(s)
+    np.testing.assert_allclose(ocv.ocv_knots_v, v_csv, rtol=1e-15, atol=0.0)
+    v = np.array(ocv.ocv_knots_v)
+    rng = np.random.default_rng(3)
+    for k in range(len(s)):
+        assert ocv.at(s[k]) == v[k] and ocv.voltage_v(s[k]) == v[k]
+        assert ocv.integral(s[k]) == pytest.approx(_by_hand_integral(s, v, s[k]), rel=1e-14, abs=0.0)
+        assert ocv.knot_integral_v[k] == pytest.approx(_by_hand_integral(s, v, s[k]), rel=1e-14, abs=0.0)
+    assert ocv.at(-0.3) == v[0] and ocv.at(1.3) == v[-1] and math.isnan(ocv.at(math.nan))
+    assert ocv.integral(-0.3) == 0.0 and ocv.integral(1.3) == ocv.integral(1.0)
+    for x in rng.uniform(0.0, 1.0, 300):
+        k = int(np.searchsorted(s, x, "right")) - 1
+        assert ocv.at(x) == pytest.approx(v[k] + (v[k + 1] - v[k]) * (x - s[k]) / (s[k + 1] - s[k]), rel=1e-15)
+        assert ocv.integral(x) == pytest.approx(_by_hand_integral(s, v, x), rel=1e-14)
+        y = rng.uniform(0.0, 1.0)
+        want = (_by_hand_integral(s, v, max(x, y)) - _by_hand_integral(s, v, min(x, y))) / abs(x - y)
+        assert ocv.mean(x, y) == ocv.mean(y, x) == pytest.approx(want, rel=1e-11)
+    # inside one segment the mean is OCV at the midpoint; an empty interval is OCV there
+    assert ocv.mean(0.42, 0.44) == pytest.approx(ocv.at(0.43), rel=1e-15)
+    assert ocv.mean(0.42, 0.42) == ocv.at(0.42)
+    # beyond the ends OCV is held: the mean over [-0.1, 0] is v_0, over [1, 1.2] v_n-1
+    assert ocv.mean(-0.1, 0.0) == pytest.approx(v[0]) and ocv.mean(1.0, 1.2) == pytest.approx(v[-1])
+    x = rng.uniform(0.0, 1.0, 2000)
+    np.testing.assert_allclose(ocv.voltage_v(x), [ocv.at(a) for a in x], rtol=1e-15)
+    np.testing.assert_allclose(ocv.integral_array(x), [ocv.integral(a) for a in x], rtol=1e-14)
+    np.testing.assert_allclose(ocv.soc_at(ocv.voltage_v(x)), x, rtol=1e-12, atol=1e-15)
+    assert ocv.soc_at(3.0) == 0.0 and ocv.soc_at(9.0) == 1.0
+    with pytest.raises(ValueError, match="rise strictly"):
+        bat.OcvTable((0.0, 0.5, 1.0), (4.0, 4.0, 8.0)).soc_at(6.0)
+    with pytest.raises(ValueError, match="increasing"):
+        bat.OcvTable((0.0, 0.5, 0.5), (4.0, 5.0, 8.0))
+
+
+def test_the_stored_energy_is_the_ocv_tables_integral():
+    """stored_energy_wh (numpy, any shape) and stored_energy_j (scalar) are Q times
+    p.ocv.integral_array and p.ocv.integral: the same energy, to round-off, clipped to SOC 0..1."""
+    p = _params()
+    soc = np.random.default_rng(4).uniform(-0.1, 1.1, 500)
+    want = np.array([p.ocv.integral(min(max(x, 0.0), 1.0)) for x in soc]) * p.capacity_ah
+    np.testing.assert_allclose(bat.stored_energy_wh(soc, p), want, rtol=1e-14)
+    assert bat.stored_energy_wh(soc.reshape(20, 25), p).shape == (20, 25)
+    for x in soc[:50]:
+        st = bat.BatteryState(float(x), (0.0, 0.0), 1.7)
+        assert bat.stored_energy_j(st, p) == 3600.0 * 1.7 * p.ocv.integral(min(max(x, 0.0), 1.0))
+        assert bat.stored_energy_wh(x, p, 1.7) == pytest.approx(bat.stored_energy_j(st, p) / 3600.0, rel=1e-14)
+
+
+def test_params_pickle_with_their_ocv_table_and_without_the_step_constants():
+    """BatteryParams go to Dask workers pickled: the copy is equal, its OcvTable rebuilt (frozen
+    arrays, the same numbers), its StepConstants (a per-process memo) left out and rebuilt on
+    first use; a step on the copy is the same step to the bit."""
+    import copy
+    import pickle
+
+    p = _params(rc2_resistance_ohm=0.03, self_discharge_per_month=0.02, coulombic_efficiency=0.98)
+    st = bat.BatteryState(0.47, (0.01, -0.002), 1.9, 3.0, True)
+    results = [bat.step(st, w, 60.0, p) for w in (-1.0, 2.0, 0.0)]
+    assert isinstance(p.__dict__.get("step_constants"), bat.StepConstants)  # built by the steps
+    for q in (pickle.loads(pickle.dumps(p)), copy.deepcopy(p)):
+        assert q == p and q.ocv == p.ocv and "step_constants" not in q.__dict__
+        for name in ("soc_knots", "ocv_knots_v", "rise_v", "width", "knot_integral_v"):
+            assert getattr(q.ocv, name) == getattr(p.ocv, name)
+        np.testing.assert_array_equal(q.ocv.stacked, p.ocv.stacked)
+        assert not q.ocv.stacked.flags.writeable and q.ocv.arrays.soc.base is q.ocv.stacked
+        assert [bat.step(st, w, 60.0, q) for w in (-1.0, 2.0, 0.0)] == results
+    table = pickle.loads(pickle.dumps(p.ocv))
+    assert table == p.ocv and not table.stacked.flags.writeable
+
+
 # ---- RC dynamics ----------------------------------------------------------------------------
 R0, R1, TAU1 = 0.15, 0.04, 30.0
 

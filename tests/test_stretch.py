@@ -393,13 +393,13 @@ def test_the_rc_recursion_by_numpy_scan_equals_scipy_lfilter(monkeypatch):
 
 
 def test_the_per_step_factors_equal_the_scalar_ones(p):
-    """stretch._for_dt_array is the elementwise twin of battery._Fast.for_dt: the same numbers."""
+    """stretch._for_dt_array is the elementwise twin of StepConstants.for_dt: the same numbers."""
     from raccoonsim.hardware.stretch import _for_dt_array
 
     dts = np.array([1e-4, 0.3, 7.0, 60.0, 3600.0])
-    pairs, b_sum, sd, eta_dt = _for_dt_array(p._fast, dts)
+    pairs, b_sum, sd, eta_dt = _for_dt_array(p, dts)
     for i, dt in enumerate(dts):
-        sp, sb, ssd, seta = p._fast.for_dt(float(dt))
+        sp, sb, ssd, seta = p.step_constants.for_dt(float(dt))
         assert len(sp) == len(pairs)
         for a, b in zip(pairs, sp):
             assert a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
@@ -409,21 +409,94 @@ def test_the_per_step_factors_equal_the_scalar_ones(p):
         assert sd[i] == pytest.approx(ssd, rel=1e-14, abs=1e-300) and eta_dt[i] == pytest.approx(seta, rel=1e-14)
 
 
-def test_the_kernels_ocv_helpers_are_the_scalar_ones(p):
-    """stretch._ocv_mean_seg and _ocv_at are the kernels' twins of battery._Fast.ocv_mean and
-    ocv_int (numba cannot call the closures): the same numbers on steps inside a segment,
-    across knots, at and beyond the table's ends."""
-    from raccoonsim.hardware.stretch import _ocv_at, _ocv_mean_seg, _table
+def _random_socs(ocv, n: int, seed: int) -> np.ndarray:
+    """SOCs for the lookups: the knots, a hair either side, uniform inside and beyond the table."""
+    sk = ocv.arrays.soc
+    rng = np.random.default_rng(seed)
+    return np.concatenate([sk, np.nextafter(sk, np.inf), np.nextafter(sk, -np.inf), sk + 1e-9, sk - 1e-9,
+                           rng.uniform(0.0, 1.0, n), rng.uniform(-0.05, 1.05, n // 10)])
 
-    t = _table(p)
-    sk = t.sk
-    rng = np.random.default_rng(5)
-    ends = np.concatenate([sk, sk + 1e-9, sk - 1e-9, rng.uniform(-0.05, 1.05, 200)])
-    for a, b in zip(ends, rng.permutation(ends)):
-        assert _ocv_mean_seg(t.sk, t.vk, t.dv, t.ds, a, b) == pytest.approx(p._fast.ocv_mean(a, b), rel=1e-14)
-        o, integral = _ocv_at(t.sk, t.vk, t.dv, t.ds, t.cum, a)
-        want_int, want_o = p._fast.ocv_int(a)
-        assert o == pytest.approx(want_o, rel=1e-14) and integral == pytest.approx(want_int, rel=1e-14, abs=1e-15)
+
+@pytest.mark.parametrize("window", [(4.0, 8.2), (5.0, 8.4)])
+def test_the_kernels_ocv_lookups_are_the_ocv_tables_methods(window):
+    """Each OCV lookup the kernels write out (numba cannot call OcvTable) gives exactly what the
+    OcvTable method it mirrors gives, on thousands of random SOCs, at and around the knots and
+    beyond the table: table_ocv = at, table_mean = mean, table_ocv_and_integral = (at,
+    integral), table_interp = voltage_v, and step_mean_ocv (the stretch's per-step mean OCV)
+    = mean for steps inside the table."""
+    from raccoonsim.hardware import stretch_kernels as kern
+
+    from raccoonsim.hardware.ocv import OcvTable
+
+    base = params()
+    lo, hi = window
+    ocv = OcvTable(base.soc_knots, tuple(lo + (v - 4.0) * (hi - lo) / 4.2 for v in base.ocv_knots_v))
+    sk, vk, dv, ds, cum, _ = ocv.stacked
+    socs = _random_socs(ocv, 4000, 5)
+    ends = np.random.default_rng(6).permutation(socs)
+    for a, b in zip(socs, ends):
+        a, b = float(a), float(b)
+        assert kern.table_ocv(sk, vk, dv, ds, a) == ocv.at(a)
+        assert kern.table_mean(sk, vk, dv, ds, a, b) == ocv.mean(a, b)
+        assert kern.table_mean(sk, vk, dv, ds, a, a + 1e-4) == ocv.mean(a, a + 1e-4)  # mostly inside a segment
+        assert kern.table_ocv_and_integral(sk, vk, dv, ds, cum, a) == (ocv.at(a), ocv.integral(a))
+        assert kern.table_interp(sk, vk, a) == ocv.voltage_v(a)
+    # the stretch's mean OCV per step, on SOC paths inside the table (steps within a segment,
+    # across knots, both directions, zero-length)
+    rng = np.random.default_rng(7)
+    for path in (np.sort(rng.uniform(0.0, 1.0, 3000)), rng.uniform(0.0, 1.0, 3000),
+                 np.clip(0.5 + np.cumsum(rng.normal(0.0, 3e-3, 3000)), 0.0, 1.0),
+                 np.repeat(rng.uniform(0.0, 1.0, 1500), 2)):
+        n = path.size - 1
+        kseg, m = np.empty(n, np.int64), np.empty(n)
+        kern.step_mean_ocv(sk, vk, dv, ds, cum, n, path, kseg, m)
+        want = np.array([ocv.mean(float(path[k]), float(path[k + 1])) for k in range(n)])
+        np.testing.assert_array_equal(m, want)
+        np.testing.assert_array_equal(kseg, np.clip(np.searchsorted(sk, np.minimum(path[:-1], path[1:]), "right") - 1,
+                                                    0, sk.size - 2))
+
+
+def test_the_kernels_take_the_ocv_tables_arrays(p):
+    """The iteration is handed p.ocv.stacked itself (no copy of the table of its own)."""
+    from raccoonsim.hardware.stretch import _kernel_inputs
+
+    assert _kernel_inputs(p).table is p.ocv.stacked
+    assert not p.ocv.stacked.flags.writeable
+
+
+def test_the_cache_falls_back_to_the_temporary_directory_on_a_read_only_install(monkeypatch):
+    """numba refuses cache=True where no cache directory is writable (RuntimeError): the kernels
+    are then cached under the system's temporary directory, and compiled uncached if that fails
+    too; numba's configured cache directory is left as it was."""
+    import tempfile
+
+    import numba
+
+    from raccoonsim.hardware.stretch_kernels import cached_njit
+
+    before = numba.config.CACHE_DIR
+    calls = []
+
+    def fake_njit(temp_ok):
+        def njit(**options):
+            calls.append((options.get("cache", False), numba.config.CACHE_DIR))
+            if options.get("cache") and (not temp_ok or numba.config.CACHE_DIR == before):
+                raise RuntimeError("cannot cache function: no locator available")
+            return lambda f: ("compiled", options.get("cache", False), f)
+        return njit
+
+    def kernel(x):
+        return x + 1
+
+    monkeypatch.setattr(numba, "njit", fake_njit(True))
+    assert cached_njit(nogil=True)(kernel) == ("compiled", True, kernel)
+    tmp = calls[-1][1]
+    assert [c for c, _ in calls] == [True, True] and tmp.startswith(tempfile.gettempdir()) and "raccoonsim-numba" in tmp
+    assert numba.config.CACHE_DIR == before
+    calls.clear()
+    monkeypatch.setattr(numba, "njit", fake_njit(False))
+    assert cached_njit(nogil=True)(kernel) == ("compiled", False, kernel)
+    assert [c for c, _ in calls] == [True, True, False] and numba.config.CACHE_DIR == before
 
 
 # ---- the jitted kernels -------------------------------------------------------------------
@@ -470,14 +543,14 @@ def test_the_jitted_kernels_equal_the_same_code_interpreted():
 
     import numba
 
-    from raccoonsim.hardware import stretch
+    from raccoonsim.hardware import stretch_kernels as kern
 
-    for f in (stretch._iterate, stretch._paths, stretch._violations, stretch._newton, stretch._check):
+    for f in (kern.iterate, kern.paths, kern.violations, kern.newton_update, kern.check_inputs):
         assert isinstance(f, numba.core.registry.CPUDispatcher), f
     ns: dict = {}
     exec(_KERNEL_CASES, ns)
     jitted = ns["cases"]()
-    assert stretch._iterate.signatures  # it ran compiled
+    assert kern.iterate.signatures  # it ran compiled
     code = _KERNEL_CASES + "\nprint(json.dumps(cases()))\n"
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)

@@ -88,45 +88,39 @@ step (kept for old callers; it loses all of that).
 
 OCV table
 ---------
-``data/ocv_2s_li_ion.csv``: a hand-made approximation of a generic NMC 18650 rest-OCV curve,
-doubled for 2S, stretched here onto [v_min, v_max]. It is an assumption, not a measurement:
-compared with one measured 18650 curve (Sony/Murata US18650VTC6, average of C/20 charge and
-discharge) it is within 0.08 V per cell above 30 % SOC but up to 0.2 V per cell high between
-1 and 30 % SOC, and its last 1 % (down to 2.0 V per cell) is an extrapolation below any
-manufacturer's discharge cut-off. See the file's header.
+``BatteryParams.ocv``, an :class:`~raccoonsim.hardware.ocv.OcvTable`: the piecewise-linear
+OCV(SOC), its exact integral and its interval mean (equations and the packaged table's source
+in ``hardware/ocv.py``). Every OCV lookup of this module goes through it.
 """
 
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
-from importlib import resources
-from itertools import pairwise
 
 import numpy as np
 
 from ..schema.scenario import Battery
+from .ocv import OcvTable, load_ocv_table
 
-_DATA = "ocv_2s_li_ion.csv"
+__all__ = ["SECONDS_PER_MONTH", "BatteryParams", "BatteryState", "OcvTable", "StepConstants", "StepResult",
+           "current_for_power_a", "equivalent_full_cycles", "load_ocv_table", "ocv_v", "open_circuit_voltage",
+           "rc_energy_j", "step", "step_current", "stored_energy_j", "stored_energy_wh", "terminal_voltage_v"]
+
 SECONDS_PER_MONTH = 30.0 * 86400.0  # the "month" of self_discharge_per_month
 _TOL_I = 1e-12  # relative tolerance of the current's fixed-point iteration
 _MAX_ITER = 60
 
 
-def load_ocv_table() -> tuple[np.ndarray, np.ndarray]:
-    """(soc, ocv_v) knots of the packaged OCV table."""
-    text = resources.files("raccoonsim").joinpath("data", _DATA).read_text(encoding="utf-8")
-    rows = [line for line in text.splitlines() if line and not line.startswith("#")]
-    assert rows[0].strip() == "soc,ocv_v", "unexpected OCV table header"
-    data = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
-    return data[:, 0], data[:, 1]
-
-
 @dataclass(frozen=True)
 class BatteryParams:
-    """Frozen pack parameters (SI units). ``capacity_ah`` is the capacity when new (Q0)."""
+    """Frozen pack parameters (SI units). ``capacity_ah`` is the capacity when new (Q0).
+
+    Derived, not arguments: ``ocv``, the :class:`OcvTable` of ``soc_knots`` and
+    ``ocv_knots_v`` (built with the parameters), and ``step_constants``, the
+    :class:`StepConstants` of the step (built on first use, not pickled).
+    """
 
     capacity_ah: float
     v_max: float
@@ -143,26 +137,21 @@ class BatteryParams:
     coulombic_efficiency: float = 1.0
     self_discharge_per_month: float = 0.0
     fade_per_full_cycle: float = 0.0
-    # integral_0^s_k OCV ds at each knot (derived, for the stored energy)
-    _cum: tuple[float, ...] = field(init=False, repr=False, compare=False, default=())
+    ocv: OcvTable = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        s, v = self.soc_knots, self.ocv_knots_v
-        if len(s) != len(v) or len(s) < 2 or any(b <= a for a, b in pairwise(s)):
-            raise ValueError("OCV table: soc knots must be increasing and match the voltages")
+        object.__setattr__(self, "ocv", OcvTable(self.soc_knots, self.ocv_knots_v))
         if len(self.rc_resistance_ohm) != 2 or len(self.rc_time_constant_s) != 2:
             raise ValueError("two RC pairs expected (a resistance of 0 disables one)")
         if any(r < 0 for r in self.rc_resistance_ohm) or any(t <= 0 for t in self.rc_time_constant_s):
             raise ValueError("RC pairs: R >= 0 and tau > 0")
         if not 0.0 < self.coulombic_efficiency <= 1.0:
             raise ValueError("coulombic_efficiency must be in (0, 1]")
-        cum = [0.0]
-        for k in range(len(s) - 1):
-            cum.append(cum[-1] + 0.5 * (v[k] + v[k + 1]) * (s[k + 1] - s[k]))
-        object.__setattr__(self, "_cum", tuple(cum))
 
     @classmethod
     def from_scenario(cls, b: Battery) -> BatteryParams:
+        """The pack of a scenario, with the packaged OCV table (``load_ocv_table``) stretched
+        linearly onto [v_min, v_max]: v' = v_min + (v - v_0) (v_max - v_min) / (v_n-1 - v_0)."""
         s, v = load_ocv_table()
         # Stretch the table's voltage axis onto the configured window, so SOC 0 is v_min
         # and SOC 1 is v_max when they differ from the defaults (4.0-8.2 V).
@@ -177,14 +166,14 @@ class BatteryParams:
                    fade_per_full_cycle=b.fade_per_full_cycle)
 
     @cached_property
-    def _fast(self) -> _Fast:
-        """Derived constants of the scalar hot path (built on first use; see ``_Fast``)."""
-        return _Fast(self)
+    def step_constants(self) -> StepConstants:
+        """The constants of ``step`` derived from these parameters (built on first use)."""
+        return StepConstants(self)
 
     def __getstate__(self):
-        """Pickled without the derived ``_fast`` (its closures do not pickle; rebuilt on first use)."""
+        """Pickled without ``step_constants`` (a per-process memo; rebuilt on first use)."""
         state = dict(self.__dict__)
-        state.pop("_fast", None)
+        state.pop("step_constants", None)
         return state
 
     @property
@@ -216,116 +205,79 @@ class BatteryState:
 
 # ---- OCV ------------------------------------------------------------------------------
 def ocv_v(soc, p: BatteryParams):
-    """Open-circuit voltage [V] at ``soc`` (piecewise-linear table, clamped to 0..1)."""
-    return np.interp(soc, p.soc_knots, p.ocv_knots_v)
+    """Open-circuit voltage at each SOC (``p.ocv.voltage_v``).
+
+    Parameters
+    ----------
+    soc : array_like or float
+        States of charge (fractions); beyond the table OCV is held at its end values.
+    p : BatteryParams
+
+    Returns
+    -------
+    numpy.ndarray or float
+        OCV [V].
+    """
+    return p.ocv.voltage_v(soc)
 
 
 def _ocv(s: float, p: BatteryParams) -> float:
-    """Scalar ``ocv_v`` (the same piecewise-linear table, constant beyond its ends)."""
-    return p._fast.ocv(s)
+    """``p.ocv.at(s)``, for the power bus until it calls that itself."""
+    return p.ocv.at(s)
 
 
 def _ocv_integral(s: float, p: BatteryParams) -> float:
-    """integral_0^s OCV ds for s clamped to the table (exact for the linear table)."""
-    return p._fast.ocv_int(s)[0]
+    """``p.ocv.integral(s)``, for the power bus until it calls that itself."""
+    return p.ocv.integral(s)
 
 
-def _ocv_mean(s0: float, s1: float, p: BatteryParams) -> float:
-    """Mean of OCV(s) over [s0, s1] (either order), segment by segment, no cancellation.
+class StepConstants:
+    """The constants of ``step`` for one ``BatteryParams`` (its ``step_constants``).
 
-    Inside one segment this is OCV at the midpoint; outside the table OCV is held constant.
+    Pure functions of the frozen parameters, built once: the charger's restart level, the RC
+    pairs, and per step length (``for_dt``, memoised in ``by_dt``) the pairs' exact factors
+    and the self-discharge. Every expression keeps the operation order of the plain formulas
+    of the module docstring, so results are bit-for-bit those of evaluating them afresh.
+
+    Attributes
+    ----------
+    v_restart : float
+        v_max - recharge_drop_v [V]: a terminated charger re-enables below this OCV.
+    rc_pairs : tuple of (float, float)
+        (R_k [ohm], tau_k [s]) of both pairs, in order (R_k = 0: pair k is absent).
+    by_dt : dict
+        ``for_dt``'s results by step length (float keys > 0; cleared at 1024 entries).
     """
-    return p._fast.ocv_mean(s0, s1)
 
-
-class _Fast:
-    """Per-params constants and closures of the scalar hot path (``BatteryParams._fast``).
-
-    Pure functions of the frozen parameters, built once: the table's knots, segment widths
-    and rises as tuples (``bisect`` on them, no numpy on scalars), the restart threshold,
-    and the RC pairs' exact factors and the self-discharge per step length (``for_dt``,
-    memoised per dt). Every expression keeps the operation order of the plain formulas,
-    so results are bit-for-bit those of evaluating them afresh.
-    """
-
-    __slots__ = ("ocv", "ocv_int", "ocv_mean", "table", "v_restart", "by_dt", "_rc", "_sd_per_month", "_eta")
+    __slots__ = ("v_restart", "rc_pairs", "by_dt", "_sd_per_month", "_eta")
 
     def __init__(self, p: BatteryParams):
-        sk, vk, cum = p.soc_knots, p.ocv_knots_v, p._cum
-        n = len(sk)
-        last = n - 2
-        dv = tuple(vk[k + 1] - vk[k] for k in range(n - 1))
-        ds = tuple(sk[k + 1] - sk[k] for k in range(n - 1))
-        s_lo, s_hi, v_lo, v_hi = sk[0], sk[-1], vk[0], vk[-1]
-
-        def ocv(s):
-            """OCV(s): the table interpolated, constant beyond its ends."""
-            if s <= s_lo:
-                return v_lo
-            if s >= s_hi:
-                return v_hi
-            k = bisect_right(sk, s) - 1
-            return vk[k] + dv[k] * (s - sk[k]) / ds[k]
-
-        def ocv_int(s):
-            """(integral_0^s OCV ds, OCV(s)) for s clamped to the table."""
-            if s_lo > s:  # max(s, s_lo)
-                s = s_lo
-            if s_hi < s:  # min(s, s_hi)
-                s = s_hi
-            j = bisect_right(sk, s)
-            k = min(max(j - 1, 0), last)
-            if s <= s_lo:
-                o = v_lo
-            elif s >= s_hi:
-                o = v_hi
-            else:  # inside the table: the segment is k = j - 1
-                o = vk[k] + dv[k] * (s - sk[k]) / ds[k]
-            return cum[k] + 0.5 * (vk[k] + o) * (s - sk[k]), o
-
-        def ocv_mean(s0, s1):
-            """Mean of OCV over [s0, s1] (either order), segment by segment."""
-            lo, hi = (s0, s1) if s0 <= s1 else (s1, s0)
-            w = hi - lo
-            if w <= 0.0:
-                return ocv(lo)
-            k = bisect_right(sk, lo)  # next knot strictly above lo
-            if 0 < k < n and hi < sk[k]:  # both ends in segment k - 1 (the usual step)
-                j = k - 1
-                oa = v_lo if lo <= s_lo else vk[j] + dv[j] * (lo - sk[j]) / ds[j]
-                ob = vk[j] + dv[j] * (hi - sk[j]) / ds[j]
-                return (0.0 + 0.5 * (oa + ob) * w) / w
-            total = 0.0
-            a = lo
-            if a < hi:
-                oa = ocv(a)
-                while True:
-                    k = bisect_right(sk, a)
-                    if k >= n:
-                        b = hi
-                    else:
-                        b = sk[k]
-                        if not b < hi:  # min(hi, sk[k])
-                            b = hi
-                    ob = ocv(b)
-                    total += 0.5 * (oa + ob) * (b - a)
-                    a, oa = b, ob
-                    if not a < hi:
-                        break
-            return total / w
-
-        self.ocv, self.ocv_int, self.ocv_mean = ocv, ocv_int, ocv_mean
-        # for the loops that inline ocv / ocv_int / ocv_mean (``step``, ``_finish``)
-        self.table = (sk, vk, dv, ds, cum, s_lo, s_hi, v_lo, v_hi, n)
         self.v_restart = p.v_max - p.recharge_drop_v
-        self._rc = tuple(zip(p.rc_resistance_ohm, p.rc_time_constant_s))
+        self.rc_pairs = tuple(zip(p.rc_resistance_ohm, p.rc_time_constant_s))
         self._sd_per_month = p.self_discharge_per_month
         self._eta = p.coulombic_efficiency
         self.by_dt = {}
 
     def for_dt(self, dt_s):
-        """(pairs, b_sum, sd, eta dt) for a step of ``dt_s``: the present RC pairs as
-        (index, R, tau, e, om, g, C/2, 1 + e), sum b_k, the self-discharge SOC loss."""
+        """The step's constant factors for a step of ``dt_s``.
+
+        Parameters
+        ----------
+        dt_s : float
+            Step length [s].
+
+        Returns
+        -------
+        pairs : tuple
+            Per present RC pair: (index k, R_k [ohm], tau_k [s], e, om, g, C_k / 2 [F], 1 + e)
+            with x = dt / tau_k, e = exp(-x), om = 1 - e, g = om / x (``_rc_factors``).
+        b_sum : float
+            sum_k R_k (1 - g_k) [ohm], the pairs' share of the step's effective resistance.
+        sd : float
+            SOC lost to self-discharge, self_discharge_per_month dt / SECONDS_PER_MONTH.
+        eta_dt : float
+            coulombic_efficiency dt [s].
+        """
         if type(dt_s) is float:
             hit = self.by_dt.get(dt_s)
             if hit is not None:
@@ -333,7 +285,7 @@ class _Fast:
         pairs = []
         b_sum = 0.0
         for k in range(2):
-            r, tau = self._rc[k]
+            r, tau = self.rc_pairs[k]
             if r <= 0.0:
                 continue
             e, om, g, h = _rc_factors(dt_s / tau)
@@ -350,31 +302,35 @@ class _Fast:
 
 def open_circuit_voltage(state: BatteryState, p: BatteryParams) -> float:
     """OCV(SOC) of the pack in ``state`` [V] (no RC voltages: the fully relaxed rest voltage)."""
-    return _ocv(_as_state(state, p).soc, p)
+    return p.ocv.at(_as_state(state, p).soc)
 
 
 def terminal_voltage_v(state: BatteryState, current_a: float, p: BatteryParams) -> float:
     """Instantaneous terminal voltage OCV(SOC) + I R0 + v1 + v2 [V] (positive I charges)."""
     st = _as_state(state, p)
-    return _ocv(st.soc, p) + current_a * p.r0_ohm + sum(v for v, r in zip(st.v_rc, p.rc_resistance_ohm) if r > 0)
+    return p.ocv.at(st.soc) + current_a * p.r0_ohm + sum(v for v, r in zip(st.v_rc, p.rc_resistance_ohm) if r > 0)
 
 
 def stored_energy_wh(soc, p: BatteryParams, capacity_ah: float | None = None):
-    """Energy stored above SOC 0: Q * integral_0^soc OCV(s) ds, exact for the linear table.
+    """Energy stored above SOC 0, Q integral_0^soc OCV(s) ds, exact for the linear table.
 
-    Q is ``capacity_ah`` if given (the faded capacity of a state), else the new capacity.
     The RC pairs' energy is not included (see ``stored_energy_j``).
+
+    Parameters
+    ----------
+    soc : array_like or float
+        States of charge (fractions), clipped to [0, 1].
+    p : BatteryParams
+    capacity_ah : float, optional
+        Q [Ah], e.g. the faded capacity of a state; the capacity when new if omitted.
+
+    Returns
+    -------
+    numpy.ndarray or numpy.float64
+        [Wh], Q times ``p.ocv.integral_array`` of the clipped SOC.
     """
     q = p.capacity_ah if capacity_ah is None else capacity_ah
-    s = np.asarray(p.soc_knots)
-    v = np.asarray(p.ocv_knots_v)
-    seg = np.diff(s)
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * seg)])
-    x = np.clip(np.asarray(soc, dtype=float), 0.0, 1.0)
-    k = np.clip(np.searchsorted(s, x, side="right") - 1, 0, len(s) - 2)
-    d = x - s[k]
-    slope = (v[k + 1] - v[k]) / seg[k]
-    return q * (cum[k] + v[k] * d + 0.5 * slope * d * d)
+    return q * p.ocv.integral_array(np.clip(np.asarray(soc, dtype=float), 0.0, 1.0))
 
 
 def rc_energy_j(state: BatteryState, p: BatteryParams) -> float:
@@ -386,7 +342,7 @@ def rc_energy_j(state: BatteryState, p: BatteryParams) -> float:
 def stored_energy_j(state: BatteryState, p: BatteryParams, include_rc: bool = True) -> float:
     """Energy in the pack [J]: 3600 Q integral_0^SOC OCV (current Q), plus the RC capacitors'."""
     st = _as_state(state, p)
-    e = 3600.0 * st.capacity_ah * _ocv_integral(min(max(st.soc, 0.0), 1.0), p)
+    e = 3600.0 * st.capacity_ah * p.ocv.integral(min(max(st.soc, 0.0), 1.0))
     return e + (rc_energy_j(st, p) if include_rc else 0.0)
 
 
@@ -473,9 +429,9 @@ def _infeasible(st: BatteryState, p: BatteryParams) -> StepResult:
 def _rc_setup(st: BatteryState, p: BatteryParams, dt_s: float):
     """The present RC pairs' exact factors over dt, and sum a_k, sum b_k of their step means.
 
-    ``pairs``: (index, R, tau, e, om, g, C/2, 1 + e) per present pair (see ``_Fast.for_dt``).
+    ``pairs``: (index, R, tau, e, om, g, C/2, 1 + e) per present pair (``StepConstants.for_dt``).
     """
-    pairs, b_sum, _, _ = p._fast.for_dt(dt_s)
+    pairs, b_sum, _, _ = p.step_constants.for_dt(dt_s)
     a_sum = 0.0
     for pr in pairs:
         a_sum += st.v_rc[pr[0]] * pr[5]
@@ -499,10 +455,10 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
     voltage a discharge may reach (default ``p.v_min``). See the module docstring for the
     equations. ``state`` may be a bare SOC (a new, rested pack), for old callers.
     """
-    # The bus calls this ~45,000 times per simulated month. Plain float arithmetic on the
-    # constants precomputed in ``p._fast``; current_for_power_a, the charge limits, the SOC
-    # change and the one-segment OCV mean are written out in the loop (the same expressions
-    # in the same order as those functions, so the same numbers).
+    # Plain float arithmetic on the constants of ``p.step_constants``; current_for_power_a,
+    # the charge limits and the SOC change are written out in the loop (the same expressions
+    # in the same order as those functions, so the same numbers); every OCV lookup is
+    # ``p.ocv``'s.
     st = state if type(state) is BatteryState else _as_state(state, p)
     if dt_s < 0.0:
         raise ValueError(f"negative step {dt_s} s")
@@ -511,32 +467,24 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
     s0 = st.soc
     if st.capacity_ah <= 0.0:  # a fully faded pack holds nothing
         return _infeasible(st, p) if power_w < 0.0 else _rest_or_refuse(st, p, dt_s, power_w)
-    fast = p._fast
+    const = p.step_constants
+    ocv = p.ocv
     q_c = 3600.0 * st.capacity_ah
     eta = p.coulombic_efficiency
     try:
-        pairs, b_sum, sd, eta_dt = fast.by_dt[dt_s] if type(dt_s) is float else fast.for_dt(dt_s)
+        pairs, b_sum, sd, eta_dt = const.by_dt[dt_s] if type(dt_s) is float else const.for_dt(dt_s)
     except KeyError:
-        pairs, b_sum, sd, eta_dt = fast.for_dt(dt_s)
+        pairs, b_sum, sd, eta_dt = const.for_dt(dt_s)
     a_sum = 0.0
     v_rc = st.v_rc
     for pr in pairs:
         a_sum += v_rc[pr[0]] * pr[5]
     r_eff = p.r0_ohm + b_sum
-    sk, vk, dv, ds, _, s_lo, s_hi, v_lo, v_hi, n = fast.table
+    ocv_mean = ocv.mean
 
-    # first guess: OCV at the start (_ocv written out); then the exact mean over [SOC0, SOC1]
-    k0 = bisect_right(sk, s0)  # sk[k0 - 1] <= s0 < sk[k0]: SOC0's segment is k0 - 1
-    if s0 <= s_lo:
-        m = v_lo
-    elif s0 >= s_hi:
-        m = v_hi
-    else:
-        k = k0 - 1
-        m = vk[k] + dv[k] * (s0 - sk[k]) / ds[k]
-    seg_lo = sk[k0 - 1] if 0 < k0 < n else math.inf  # SOC0's segment (none: never one segment)
-    seg_hi = sk[k0] if 0 < k0 < n else -math.inf
-    enabled = st.charging_enabled or m < fast.v_restart
+    # first guess: OCV at the start; then the exact mean over [SOC0, SOC1]
+    m = ocv.at(s0)
+    enabled = st.charging_enabled or m < const.v_restart
 
     # the current that keeps SOC1 <= 1 (self-discharge included)
     i_full = (1.0 - s0 + sd) * q_c / eta_dt if dt_s > 0.0 else math.inf
@@ -605,16 +553,7 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
         s1 = s0 + (eta * i if i > 0.0 else i) * dt_s / q_c
         lost = 0.0 if 0.0 > s1 else s1
         s1 = s1 - (lost if lost < sd else sd)
-        # the mean OCV over [SOC0, SOC1]: inside SOC0's segment written out, else _ocv_mean
-        lo, hi = (s0, s1) if s0 <= s1 else (s1, s0)
-        w = hi - lo
-        if w > 0.0 and seg_lo <= lo and hi < seg_hi:  # (then bisect_right(sk, lo) == k0)
-            k = k0 - 1
-            oa = v_lo if lo <= s_lo else vk[k] + dv[k] * (lo - sk[k]) / ds[k]
-            ob = vk[k] + dv[k] * (hi - sk[k]) / ds[k]
-            m = (0.0 + 0.5 * (oa + ob) * w) / w
-        else:
-            m = fast.ocv_mean(s0, s1)
+        m = ocv_mean(s0, s1)
     if not converged and lim == "cv":
         # A long CV step: the fixed point i -> OCV mean -> i can oscillate (its loop gain is
         # dOCV/dSOC * dt / (Q * R_eff), above 1 for steps of many minutes near full). The CV
@@ -623,7 +562,7 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
         def ocv_mean_at(cur: float) -> float:
             s_end = s0 + eta * cur * dt_s / q_c
             s_end = s_end - min(sd, max(s_end, 0.0))
-            return fast.ocv_mean(s0, s_end) if s_end != s0 else fast.ocv(s0)
+            return ocv_mean(s0, s_end) if s_end != s0 else ocv.at(s0)
 
         lo_i, hi_i = 0.0, max(i, i_cc if i_cc < math.inf else i)
         for _ in range(200):
@@ -649,7 +588,7 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
         if not converged or v_mean < floor or s0 + gain < 0.0:
             return _infeasible(st, p)
     accepted_w = i * v_mean if lim else power_w  # lim is set only for a cut charge request
-    return _finish(st, p, dt_s, i, m, v_mean, accepted_w, pairs, enabled, lim, k0)
+    return _finish(st, p, dt_s, i, m, v_mean, accepted_w, pairs, enabled, lim)
 
 
 def step_current(state: BatteryState, current_a: float, dt_s: float, p: BatteryParams) -> StepResult:
@@ -669,19 +608,15 @@ def step_current(state: BatteryState, current_a: float, dt_s: float, p: BatteryP
     if st.soc + gain < 0.0 or st.soc + gain - lost > 1.0:
         return _infeasible(st, p)
     pairs, a_sum, b_sum = _rc_setup(st, p, dt_s)
-    m = _ocv_mean(st.soc, st.soc + gain - lost, p)
+    m = p.ocv.mean(st.soc, st.soc + gain - lost)
     v_mean = m + a_sum + i * (p.r0_ohm + b_sum)
-    enabled = st.charging_enabled or _ocv(st.soc, p) < p.v_max - p.recharge_drop_v
+    enabled = st.charging_enabled or p.ocv.at(st.soc) < p.v_max - p.recharge_drop_v
     return _finish(st, p, dt_s, i, m, v_mean, i * v_mean, pairs, enabled, "")
 
 
 def _finish(st: BatteryState, p: BatteryParams, dt_s: float, i: float, m: float, v_mean: float,
-            accepted_w: float, pairs, enabled: bool, lim: str, k0: int | None = None) -> StepResult:
-    """The end state and every energy term of a step at current ``i``, mean OCV ``m``.
-
-    ``k0``: bisect_right(soc_knots, SOC0) if the caller has it (saves the searches).
-    """
-    fast = p._fast
+            accepted_w: float, pairs, enabled: bool, lim: str) -> StepResult:
+    """The end state and every energy term of a step at current ``i``, mean OCV ``m``."""
     s0, q = st.soc, st.capacity_ah
     q_c = 3600.0 * q
     eta = p.coulombic_efficiency
@@ -717,52 +652,16 @@ def _finish(st: BatteryState, p: BatteryParams, dt_s: float, i: float, m: float,
     else:
         q1 = q
 
-    # integral_0^s OCV and OCV at s1 and s0 (_ocv_integral written out; s1 is in [0, 1])
-    sk, vk, dv, ds, cum, s_lo, s_hi, v_lo, v_hi, n = fast.table
-    if k0 is None:
-        k0 = bisect_right(sk, s0)
-    s = s1
-    if s_lo > s:  # clamped to the table: min(max(s, s_lo), s_hi)
-        s = s_lo
-    if s_hi < s:
-        s = s_hi
-    if 0 < k0 < n and sk[k0 - 1] <= s < sk[k0]:  # in SOC0's segment: bisect_right(sk, s) == k0
-        k = k0 - 1
-    else:
-        k = bisect_right(sk, s) - 1
-    if k < 0:
-        k = 0
-    elif k > n - 2:
-        k = n - 2
-    if s <= s_lo:
-        ocv1 = v_lo
-    elif s >= s_hi:
-        ocv1 = v_hi
-    else:
-        ocv1 = vk[k] + dv[k] * (s - sk[k]) / ds[k]
-    int1 = cum[k] + 0.5 * (vk[k] + ocv1) * (s - sk[k])
-    s = s0
-    if s_lo > s:
-        s = s_lo
-    if s_hi < s:
-        s = s_hi
-    k = k0 - 1 if s == s0 else bisect_right(sk, s) - 1  # (unclamped: k0 is its search)
-    if k < 0:
-        k = 0
-    elif k > n - 2:
-        k = n - 2
-    if s <= s_lo:
-        ocv0 = v_lo
-    elif s >= s_hi:
-        ocv0 = v_hi
-    else:
-        ocv0 = vk[k] + dv[k] * (s - sk[k]) / ds[k]
-    int0 = cum[k] + 0.5 * (vk[k] + ocv0) * (s - sk[k])
+    # integral_0^s OCV at both ends, and OCV at the end (s1 is in [0, 1])
+    ocv = p.ocv
+    int1 = ocv.integral(s1)
+    ocv1 = ocv.at(s1)
+    int0 = ocv.integral(s0)
 
     # charging termination (CV or full, current below the cutoff) and restart
     terminated = enabled and lim in ("cv", "full") and i < p.charge_cutoff_current_a
     enabled1 = enabled and not terminated
-    if not enabled1 and ocv1 < fast.v_restart:
+    if not enabled1 and ocv1 < p.step_constants.v_restart:
         enabled1 = True
     new = BatteryState(s1, (v_rc[0], v_rc[1]), q1, throughput, enabled1)
 
