@@ -162,6 +162,72 @@ def test_the_stored_energy_is_the_ocv_tables_integral():
         assert bat.stored_energy_wh(x, p, 1.7) == pytest.approx(bat.stored_energy_j(st, p) / 3600.0, rel=1e-14)
 
 
+def test_the_steps_written_out_ocv_lookups_are_the_ocv_tables_methods(monkeypatch):
+    """step writes out, for speed, OcvTable.mean's one-segment branch (in its current loop) and
+    OcvTable.integral and .at (for the end state): their results are the methods' to the bit.
+
+    The loop's mean is seen where it is the step's only term: at zero power on a rested pack
+    only self-discharge moves the SOC, the current is exactly 0 and the step-mean voltage is
+    exactly the mean OCV over [SOC0, SOC1]. The end state's lookups are seen in e_stored_j
+    (3600 (Q1 integral(SOC1) - Q0 integral(SOC0))) and voltage_end_v (OCV(SOC1) + I R0 + v1 + v2)
+    of random steps: knots, both directions, across knots, up to full and empty, with fade."""
+    from raccoonsim.hardware.ocv import OcvTable
+
+    calls = []
+    real_mean = OcvTable.mean
+    monkeypatch.setattr(OcvTable, "mean", lambda self, a, b: calls.append((a, b)) or real_mean(self, a, b))
+    rng = np.random.default_rng(8)
+    knots = np.array(_params().soc_knots)
+    socs = np.concatenate([knots[:-1], np.nextafter(knots[1:], 0.0), knots[1:-1] + 2e-4, rng.uniform(0.0, 1.0, 1500)])
+    inside = 0
+    for sd in (0.01, 0.5):
+        p = _params(self_discharge_per_month=sd, rc2_resistance_ohm=0.02)
+        for dt in (60.0, 3600.0, 86400.0):
+            for s0 in socs:
+                st = bat.BatteryState.initial(p, float(s0))
+                n = len(calls)
+                r = bat.step(st, 0.0, dt, p)
+                assert r.feasible and r.current_a == 0.0 and (r.soc < s0 or s0 == 0.0)
+                assert r.voltage_v == real_mean(p.ocv, float(s0), r.soc), (sd, dt, s0)
+                inside += len(calls) == n  # the written-out branch alone
+    assert 0.2 < inside / (6 * len(socs)) < 1.0  # both ways taken
+    for p in (_params(), _params(rc2_resistance_ohm=0.03, fade_per_full_cycle=0.01, coulombic_efficiency=0.97,
+                                 self_discharge_per_month=0.1)):
+        for s0 in socs:
+            st = bat.BatteryState(float(s0), (float(rng.uniform(-0.02, 0.02)), 0.004), 1.9, 40.0, True)
+            for w, dt in ((-1.5, 60.0), (2.5, 60.0), (-0.3, 3600.0), (4.0, 3600.0), (0.0, 60.0)):
+                r = bat.step(st, w, dt, p, v_floor=0.0)
+                if not r.feasible:
+                    continue
+                q0, q1 = st.capacity_ah, r.state.capacity_ah
+                assert r.e_stored_j == 3600.0 * (q1 * p.ocv.integral(r.soc) - q0 * p.ocv.integral(float(s0)))
+                v1, v2 = r.state.v_rc
+                assert r.voltage_end_v == p.ocv.at(r.soc) + r.current_a * p.r0_ohm + v1 + v2
+    # SOC1 exactly on a knot, from the segment below and from the one above (this table, and
+    # one of random knots: its roundings differ)
+    import dataclasses
+
+    p = _params(rc2_resistance_ohm=0.03)
+    random_knots = np.concatenate([[0.0], np.sort(rng.uniform(0.0, 1.0, 30)), [1.0]])
+    random_table = dataclasses.replace(p, soc_knots=tuple(random_knots),
+                                       ocv_knots_v=tuple(4.0 + np.cumsum(rng.uniform(0.01, 0.3, 32))))
+    on_knot = 0
+    for p, knot in [(p, x) for x in knots] + [(random_table, x) for x in random_knots]:
+        for delta in np.concatenate([-np.geomspace(1e-9, 0.004, 60), np.geomspace(1e-9, 0.004, 60)]):
+            s0 = float(knot - delta)
+            if not 0.0 <= s0 <= 1.0:
+                continue
+            st = bat.BatteryState(s0, (0.01, -0.003), 2.0, 0.0, True)
+            r = bat.step_current(st, float(delta) * 3600.0 * 2.0 / 60.0, 60.0, p)
+            if not (r.feasible and r.soc == knot):
+                continue
+            on_knot += 1
+            assert r.e_stored_j == 3600.0 * (2.0 * p.ocv.integral(r.soc) - 2.0 * p.ocv.integral(s0))
+            v1, v2 = r.state.v_rc
+            assert r.voltage_end_v == p.ocv.at(r.soc) + r.current_a * p.r0_ohm + v1 + v2
+    assert on_knot > 400
+
+
 def test_params_pickle_with_their_ocv_table_and_without_the_step_constants():
     """BatteryParams go to Dask workers pickled: the copy is equal, its OcvTable rebuilt (frozen
     arrays, the same numbers), its StepConstants (a per-process memo) left out and rebuilt on

@@ -96,6 +96,7 @@ in ``hardware/ocv.py``). Every OCV lookup of this module goes through it.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -456,9 +457,8 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
     equations. ``state`` may be a bare SOC (a new, rested pack), for old callers.
     """
     # Plain float arithmetic on the constants of ``p.step_constants``; current_for_power_a,
-    # the charge limits and the SOC change are written out in the loop (the same expressions
-    # in the same order as those functions, so the same numbers); every OCV lookup is
-    # ``p.ocv``'s.
+    # the charge limits, the SOC change and the usual case of the OCV mean are written out in
+    # the loop (the same expressions in the same order as those functions, so the same numbers).
     st = state if type(state) is BatteryState else _as_state(state, p)
     if dt_s < 0.0:
         raise ValueError(f"negative step {dt_s} s")
@@ -484,6 +484,14 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
 
     # first guess: OCV at the start; then the exact mean over [SOC0, SOC1]
     m = ocv.at(s0)
+    # The mean while SOC1 stays in SOC0's table segment (nearly every pass) is written out in
+    # the loop for speed: the twin of OcvTable.mean's one-segment branch, the same expressions
+    # in the same order (pinned to it by tests/test_battery.py::
+    # test_the_steps_written_out_ocv_lookups_are_the_ocv_tables_methods).
+    sk, vk, dv, ds = ocv.soc_knots, ocv.ocv_knots_v, ocv.rise_v, ocv.width
+    k0 = bisect_right(sk, s0)  # SOC0's segment is j = k0 - 1: sk[j] <= s0 < sk[k0]
+    j = k0 - 1
+    seg_lo, seg_hi = (sk[j], sk[k0]) if 0 < k0 < len(sk) else (math.inf, -math.inf)  # (none: never inside)
     enabled = st.charging_enabled or m < const.v_restart
 
     # the current that keeps SOC1 <= 1 (self-discharge included)
@@ -553,7 +561,14 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
         s1 = s0 + (eta * i if i > 0.0 else i) * dt_s / q_c
         lost = 0.0 if 0.0 > s1 else s1
         s1 = s1 - (lost if lost < sd else sd)
-        m = ocv_mean(s0, s1)
+        lo, hi = (s0, s1) if s0 <= s1 else (s1, s0)
+        w = hi - lo
+        if w > 0.0 and seg_lo <= lo and hi < seg_hi:  # OcvTable.mean's twin, see above
+            oa = vk[0] if lo <= sk[0] else vk[j] + dv[j] * (lo - sk[j]) / ds[j]
+            ob = vk[j] + dv[j] * (hi - sk[j]) / ds[j]
+            m = (0.0 + 0.5 * (oa + ob) * w) / w
+        else:
+            m = ocv_mean(s0, s1)
     if not converged and lim == "cv":
         # A long CV step: the fixed point i -> OCV mean -> i can oscillate (its loop gain is
         # dOCV/dSOC * dt / (Q * R_eff), above 1 for steps of many minutes near full). The CV
@@ -588,7 +603,7 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
         if not converged or v_mean < floor or s0 + gain < 0.0:
             return _infeasible(st, p)
     accepted_w = i * v_mean if lim else power_w  # lim is set only for a cut charge request
-    return _finish(st, p, dt_s, i, m, v_mean, accepted_w, pairs, enabled, lim)
+    return _finish(st, p, dt_s, i, m, v_mean, accepted_w, pairs, enabled, lim, k0)
 
 
 def step_current(state: BatteryState, current_a: float, dt_s: float, p: BatteryParams) -> StepResult:
@@ -615,8 +630,11 @@ def step_current(state: BatteryState, current_a: float, dt_s: float, p: BatteryP
 
 
 def _finish(st: BatteryState, p: BatteryParams, dt_s: float, i: float, m: float, v_mean: float,
-            accepted_w: float, pairs, enabled: bool, lim: str) -> StepResult:
-    """The end state and every energy term of a step at current ``i``, mean OCV ``m``."""
+            accepted_w: float, pairs, enabled: bool, lim: str, k0: int | None = None) -> StepResult:
+    """The end state and every energy term of a step at current ``i``, mean OCV ``m``.
+
+    ``k0``: bisect_right(soc_knots, SOC0) if the caller has it (saves the searches).
+    """
     s0, q = st.soc, st.capacity_ah
     q_c = 3600.0 * q
     eta = p.coulombic_efficiency
@@ -652,11 +670,53 @@ def _finish(st: BatteryState, p: BatteryParams, dt_s: float, i: float, m: float,
     else:
         q1 = q
 
-    # integral_0^s OCV at both ends, and OCV at the end (s1 is in [0, 1])
+    # integral_0^s OCV at both ends, and OCV at the end: written out for speed (SOC0's segment
+    # k0 saves the searches), the twins of OcvTable.integral and OcvTable.at, the same
+    # expressions in the same order (pinned to them by tests/test_battery.py::
+    # test_the_steps_written_out_ocv_lookups_are_the_ocv_tables_methods)
     ocv = p.ocv
-    int1 = ocv.integral(s1)
-    ocv1 = ocv.at(s1)
-    int0 = ocv.integral(s0)
+    sk, vk, dv, ds, cum = ocv.soc_knots, ocv.ocv_knots_v, ocv.rise_v, ocv.width, ocv.knot_integral_v
+    n = len(sk)
+    s_lo, s_hi = sk[0], sk[-1]
+    if k0 is None:
+        k0 = bisect_right(sk, s0)
+    s = s1
+    if s_lo > s:  # clamped to the table: min(max(s, s_lo), s_hi)
+        s = s_lo
+    if s_hi < s:
+        s = s_hi
+    if 0 < k0 < n and sk[k0 - 1] <= s < sk[k0]:  # in SOC0's segment: bisect_right(sk, s) == k0
+        k = k0 - 1
+    else:
+        k = bisect_right(sk, s) - 1
+    if k < 0:
+        k = 0
+    elif k > n - 2:
+        k = n - 2
+    if s <= s_lo:
+        ocv1 = vk[0]
+    elif s >= s_hi:
+        ocv1 = vk[-1]
+    else:
+        ocv1 = vk[k] + dv[k] * (s - sk[k]) / ds[k]
+    int1 = cum[k] + 0.5 * (vk[k] + ocv1) * (s - sk[k])
+    s = s0
+    if s_lo > s:
+        s = s_lo
+    if s_hi < s:
+        s = s_hi
+    k = k0 - 1 if s == s0 else bisect_right(sk, s) - 1  # (unclamped: k0 is its search)
+    if k < 0:
+        k = 0
+    elif k > n - 2:
+        k = n - 2
+    if s <= s_lo:
+        ocv0 = vk[0]
+    elif s >= s_hi:
+        ocv0 = vk[-1]
+    else:
+        ocv0 = vk[k] + dv[k] * (s - sk[k]) / ds[k]
+    int0 = cum[k] + 0.5 * (vk[k] + ocv0) * (s - sk[k])
 
     # charging termination (CV or full, current below the cutoff) and restart
     terminated = enabled and lim in ("cv", "full") and i < p.charge_cutoff_current_a
