@@ -1,7 +1,7 @@
-"""The Thevenin battery model (raccoonsim/battery.py) against hand-computed and analytic values,
-its energy identity, its charger limits, and two independent references: the ``thevenin``
-package (a DAE equivalent-circuit model integrated by SUNDIALS IDA) and scipy's solve_ivp of
-the same ODEs written out here.
+"""The Thevenin battery model (raccoonsim/hardware/battery.py, its OCV table in
+hardware/ocv.py) against hand-computed and analytic values, its energy identity, its charger
+limits, and two independent references: the ``thevenin`` package (a DAE equivalent-circuit
+model integrated by SUNDIALS IDA) and scipy's solve_ivp of the same ODEs written out here.
 
 Sign convention: positive current and power charge the pack (``thevenin`` uses the opposite).
 """

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from raccoonsim.hardware import battery as bat
-from raccoonsim.schema.scenario import Scenario
 from raccoonsim.hardware.stretch import run_path, run_stretch
+from raccoonsim.schema.scenario import Scenario
 
 DT = 60.0
 RTOL = 1e-10
@@ -425,7 +425,6 @@ def test_the_kernels_ocv_lookups_are_the_ocv_tables_methods(window):
     integral), table_interp = voltage_v, and step_mean_ocv (the stretch's per-step mean OCV)
     = mean for steps inside the table."""
     from raccoonsim.hardware import stretch_kernels as kern
-
     from raccoonsim.hardware.ocv import OcvTable
 
     base = params()

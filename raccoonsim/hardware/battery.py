@@ -90,118 +90,31 @@ OCV table
 ---------
 ``BatteryParams.ocv``, an :class:`~raccoonsim.hardware.ocv.OcvTable`: the piecewise-linear
 OCV(SOC), its exact integral and its interval mean (equations and the packaged table's source
-in ``hardware/ocv.py``). Every OCV lookup of this module goes through it.
+in ``hardware/ocv.py``). The OCV lookups here are its methods, but for two that ``step``
+writes out for speed (the usual one-segment mean in its loop, the integrals and OCV of the
+end state), each marked as the twin of its method and pinned to it by a test.
+
+``BatteryParams``, ``BatteryState`` and ``StepConstants`` are defined in
+``hardware/battery_params.py`` and importable from here.
 """
 
 from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass, field
-from functools import cached_property
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..schema.scenario import Battery
+from .battery_params import SECONDS_PER_MONTH, BatteryParams, BatteryState, StepConstants
 from .ocv import OcvTable, load_ocv_table
 
 __all__ = ["SECONDS_PER_MONTH", "BatteryParams", "BatteryState", "OcvTable", "StepConstants", "StepResult",
            "current_for_power_a", "equivalent_full_cycles", "load_ocv_table", "ocv_v", "open_circuit_voltage",
            "rc_energy_j", "step", "step_current", "stored_energy_j", "stored_energy_wh", "terminal_voltage_v"]
 
-SECONDS_PER_MONTH = 30.0 * 86400.0  # the "month" of self_discharge_per_month
 _TOL_I = 1e-12  # relative tolerance of the current's fixed-point iteration
 _MAX_ITER = 60
-
-
-@dataclass(frozen=True)
-class BatteryParams:
-    """Frozen pack parameters (SI units). ``capacity_ah`` is the capacity when new (Q0).
-
-    Derived, not arguments: ``ocv``, the :class:`OcvTable` of ``soc_knots`` and
-    ``ocv_knots_v`` (built with the parameters), and ``step_constants``, the
-    :class:`StepConstants` of the step (built on first use, not pickled).
-    """
-
-    capacity_ah: float
-    v_max: float
-    v_min: float
-    r0_ohm: float
-    max_charge_current_a: float
-    restart_soc: float
-    soc_knots: tuple[float, ...]
-    ocv_knots_v: tuple[float, ...]
-    rc_resistance_ohm: tuple[float, float] = (0.0, 0.0)  # R1, R2 (0: that pair is absent)
-    rc_time_constant_s: tuple[float, float] = (1.0, 1.0)  # tau1, tau2 = R_k C_k
-    charge_cutoff_current_a: float = 0.0
-    recharge_drop_v: float = 0.0
-    coulombic_efficiency: float = 1.0
-    self_discharge_per_month: float = 0.0
-    fade_per_full_cycle: float = 0.0
-    ocv: OcvTable = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self):
-        object.__setattr__(self, "ocv", OcvTable(self.soc_knots, self.ocv_knots_v))
-        if len(self.rc_resistance_ohm) != 2 or len(self.rc_time_constant_s) != 2:
-            raise ValueError("two RC pairs expected (a resistance of 0 disables one)")
-        if any(r < 0 for r in self.rc_resistance_ohm) or any(t <= 0 for t in self.rc_time_constant_s):
-            raise ValueError("RC pairs: R >= 0 and tau > 0")
-        if not 0.0 < self.coulombic_efficiency <= 1.0:
-            raise ValueError("coulombic_efficiency must be in (0, 1]")
-
-    @classmethod
-    def from_scenario(cls, b: Battery) -> BatteryParams:
-        """The pack of a scenario, with the packaged OCV table (``load_ocv_table``) stretched
-        linearly onto [v_min, v_max]: v' = v_min + (v - v_0) (v_max - v_min) / (v_n-1 - v_0)."""
-        s, v = load_ocv_table()
-        # Stretch the table's voltage axis onto the configured window, so SOC 0 is v_min
-        # and SOC 1 is v_max when they differ from the defaults (4.0-8.2 V).
-        v = b.v_min + (v - v[0]) * (b.v_max - b.v_min) / (v[-1] - v[0])
-        return cls(b.capacity_ah, b.v_max, b.v_min, b.internal_resistance_ohm, b.max_charge_current_a,
-                   b.restart_soc, tuple(float(x) for x in s), tuple(float(x) for x in v),
-                   rc_resistance_ohm=(b.rc1_resistance_ohm, b.rc2_resistance_ohm),
-                   rc_time_constant_s=(b.rc1_time_constant_s, b.rc2_time_constant_s),
-                   charge_cutoff_current_a=b.charge_cutoff_current_a, recharge_drop_v=b.recharge_drop_v,
-                   coulombic_efficiency=b.coulombic_efficiency,
-                   self_discharge_per_month=b.self_discharge_per_month,
-                   fade_per_full_cycle=b.fade_per_full_cycle)
-
-    @cached_property
-    def step_constants(self) -> StepConstants:
-        """The constants of ``step`` derived from these parameters (built on first use)."""
-        return StepConstants(self)
-
-    def __getstate__(self):
-        """Pickled without ``step_constants`` (a per-process memo; rebuilt on first use)."""
-        state = dict(self.__dict__)
-        state.pop("step_constants", None)
-        return state
-
-    @property
-    def charge_c(self) -> float:
-        """Capacity when new, in coulombs."""
-        return self.capacity_ah * 3600.0
-
-    @property
-    def rc_capacitance_f(self) -> tuple[float, float]:
-        """C_k = tau_k / R_k (inf for an absent pair)."""
-        return tuple(t / r if r > 0 else math.inf for r, t in zip(self.rc_resistance_ohm, self.rc_time_constant_s))
-
-
-@dataclass(frozen=True)
-class BatteryState:
-    """The pack's state between steps (immutable; ``step`` returns a new one)."""
-
-    soc: float  # fraction of the *current* capacity
-    v_rc: tuple[float, float]  # RC pair voltages [V], positive when charging
-    capacity_ah: float  # current capacity, after fade
-    throughput_ah: float = 0.0  # charge throughput |I| dt in both directions
-    charging_enabled: bool = True  # False after CV termination until OCV < v_max - recharge_drop_v
-
-    @classmethod
-    def initial(cls, params: BatteryParams, soc: float) -> BatteryState:
-        """A new, rested pack at ``soc``."""
-        return cls(float(soc), (0.0, 0.0), params.capacity_ah, 0.0, True)
 
 
 # ---- OCV ------------------------------------------------------------------------------
@@ -232,82 +145,39 @@ def _ocv_integral(s: float, p: BatteryParams) -> float:
     return p.ocv.integral(s)
 
 
-class StepConstants:
-    """The constants of ``step`` for one ``BatteryParams`` (its ``step_constants``).
-
-    Pure functions of the frozen parameters, built once: the charger's restart level, the RC
-    pairs, and per step length (``for_dt``, memoised in ``by_dt``) the pairs' exact factors
-    and the self-discharge. Every expression keeps the operation order of the plain formulas
-    of the module docstring, so results are bit-for-bit those of evaluating them afresh.
-
-    Attributes
-    ----------
-    v_restart : float
-        v_max - recharge_drop_v [V]: a terminated charger re-enables below this OCV.
-    rc_pairs : tuple of (float, float)
-        (R_k [ohm], tau_k [s]) of both pairs, in order (R_k = 0: pair k is absent).
-    by_dt : dict
-        ``for_dt``'s results by step length (float keys > 0; cleared at 1024 entries).
-    """
-
-    __slots__ = ("v_restart", "rc_pairs", "by_dt", "_sd_per_month", "_eta")
-
-    def __init__(self, p: BatteryParams):
-        self.v_restart = p.v_max - p.recharge_drop_v
-        self.rc_pairs = tuple(zip(p.rc_resistance_ohm, p.rc_time_constant_s))
-        self._sd_per_month = p.self_discharge_per_month
-        self._eta = p.coulombic_efficiency
-        self.by_dt = {}
-
-    def for_dt(self, dt_s):
-        """The step's constant factors for a step of ``dt_s``.
-
-        Parameters
-        ----------
-        dt_s : float
-            Step length [s].
-
-        Returns
-        -------
-        pairs : tuple
-            Per present RC pair: (index k, R_k [ohm], tau_k [s], e, om, g, C_k / 2 [F], 1 + e)
-            with x = dt / tau_k, e = exp(-x), om = 1 - e, g = om / x (``_rc_factors``).
-        b_sum : float
-            sum_k R_k (1 - g_k) [ohm], the pairs' share of the step's effective resistance.
-        sd : float
-            SOC lost to self-discharge, self_discharge_per_month dt / SECONDS_PER_MONTH.
-        eta_dt : float
-            coulombic_efficiency dt [s].
-        """
-        if type(dt_s) is float:
-            hit = self.by_dt.get(dt_s)
-            if hit is not None:
-                return hit
-        pairs = []
-        b_sum = 0.0
-        for k in range(2):
-            r, tau = self.rc_pairs[k]
-            if r <= 0.0:
-                continue
-            e, om, g, h = _rc_factors(dt_s / tau)
-            pairs.append((k, r, tau, e, om, g, 0.5 * (tau / r), 1.0 + e))
-            b_sum += r * h
-        sd = self._sd_per_month * dt_s / SECONDS_PER_MONTH
-        out = (tuple(pairs), b_sum, sd, self._eta * dt_s)
-        if type(dt_s) is float and dt_s > 0.0:  # (not +-0 or NaN: their keys would alias)
-            if len(self.by_dt) >= 1024:
-                self.by_dt.clear()
-            self.by_dt[dt_s] = out
-        return out
-
-
 def open_circuit_voltage(state: BatteryState, p: BatteryParams) -> float:
-    """OCV(SOC) of the pack in ``state`` [V] (no RC voltages: the fully relaxed rest voltage)."""
+    """The fully relaxed rest voltage of the pack, OCV(SOC) (no RC voltages).
+
+    Parameters
+    ----------
+    state : BatteryState or float
+        The pack, or a bare SOC (fraction).
+    p : BatteryParams
+
+    Returns
+    -------
+    float
+        ``p.ocv.at(SOC)`` [V].
+    """
     return p.ocv.at(_as_state(state, p).soc)
 
 
 def terminal_voltage_v(state: BatteryState, current_a: float, p: BatteryParams) -> float:
-    """Instantaneous terminal voltage OCV(SOC) + I R0 + v1 + v2 [V] (positive I charges)."""
+    """Instantaneous terminal voltage, V_term = OCV(SOC) + I R0 + v1 + v2 (present pairs only).
+
+    Parameters
+    ----------
+    state : BatteryState or float
+        The pack, or a bare SOC (a rested pack).
+    current_a : float
+        I [A], positive charging.
+    p : BatteryParams
+
+    Returns
+    -------
+    float
+        [V].
+    """
     st = _as_state(state, p)
     return p.ocv.at(st.soc) + current_a * p.r0_ohm + sum(v for v, r in zip(st.v_rc, p.rc_resistance_ohm) if r > 0)
 
@@ -335,29 +205,80 @@ def stored_energy_wh(soc, p: BatteryParams, capacity_ah: float | None = None):
 
 
 def rc_energy_j(state: BatteryState, p: BatteryParams) -> float:
-    """Energy in the RC capacitors, sum 1/2 C_k v_k^2 [J]."""
+    """Energy in the RC pairs' capacitors, sum_k C_k v_k^2 / 2 with C_k = tau_k / R_k.
+
+    Parameters
+    ----------
+    state : BatteryState
+    p : BatteryParams
+
+    Returns
+    -------
+    float
+        [J] (absent pairs, R_k = 0, hold none).
+    """
     return sum(0.5 * (t / r) * v * v for v, r, t in zip(state.v_rc, p.rc_resistance_ohm, p.rc_time_constant_s)
                if r > 0)
 
 
 def stored_energy_j(state: BatteryState, p: BatteryParams, include_rc: bool = True) -> float:
-    """Energy in the pack [J]: 3600 Q integral_0^SOC OCV (current Q), plus the RC capacitors'."""
+    """Energy in the pack: 3600 Q integral_0^SOC OCV ds, plus the RC capacitors' energy.
+
+    Parameters
+    ----------
+    state : BatteryState or float
+        The pack (Q its current, faded capacity [Ah]), or a bare SOC (a new, rested pack).
+    p : BatteryParams
+    include_rc : bool
+        Add ``rc_energy_j``.
+
+    Returns
+    -------
+    float
+        [J], with the SOC clipped to [0, 1] (``p.ocv.integral``).
+    """
     st = _as_state(state, p)
     e = 3600.0 * st.capacity_ah * p.ocv.integral(min(max(st.soc, 0.0), 1.0))
     return e + (rc_energy_j(st, p) if include_rc else 0.0)
 
 
 def equivalent_full_cycles(state: BatteryState, p: BatteryParams) -> float:
-    """EFC = charge throughput / (2 Q0)."""
+    """Equivalent full cycles, EFC = throughput / (2 Q0).
+
+    Parameters
+    ----------
+    state : BatteryState
+        Its ``throughput_ah`` counts |I| dt in both directions [Ah].
+    p : BatteryParams
+        Q0 = ``capacity_ah``, the capacity when new [Ah].
+
+    Returns
+    -------
+    float
+        EFC (dimensionless).
+    """
     return state.throughput_ah / (2.0 * p.capacity_ah)
 
 
 def current_for_power_a(ocv: float, r0_ohm: float, power_w: float) -> float:
-    """Current that makes terminal power ``power_w`` (positive charges); NaN if impossible.
+    """The current that makes the terminal power ``power_w``: the root of R I^2 + OCV I - P = 0
+    nearer zero, computed as 2 P / (OCV + sqrt(OCV^2 + 4 R P)) (no cancellation).
 
-    Root of R I^2 + OCV I - P = 0 nearer zero; for discharge beyond OCV^2 / (4 R) there is
-    none (the pack cannot deliver that much). ``ocv`` and ``r0_ohm`` may be the step's
-    effective values (OCV_mean + sum a_k, R0 + sum b_k).
+    For a discharge beyond OCV^2 / (4 R) there is no root (the pack cannot deliver that much).
+
+    Parameters
+    ----------
+    ocv : float
+        [V]; may be the step's effective value OCV_mean + sum a_k.
+    r0_ohm : float
+        R [ohm]; may be the step's effective R0 + sum b_k. R <= 0: I = P / OCV.
+    power_w : float
+        P [W], positive charging.
+
+    Returns
+    -------
+    float
+        I [A], positive charging; NaN if there is none.
     """
     if r0_ohm <= 0.0:
         return power_w / ocv if ocv > 0.0 else (0.0 if power_w == 0.0 else math.nan)
@@ -374,6 +295,12 @@ def current_for_power_a(ocv: float, r0_ohm: float, power_w: float) -> float:
 # ---- the step -------------------------------------------------------------------------
 @dataclass(frozen=True)
 class StepResult:
+    """One step of the pack (``step``, ``step_current``): SI units, positive values charge.
+
+    The energy terms over the step satisfy e_terminal_j = e_stored_j + e_rc_stored_j +
+    ``loss_j`` (module docstring) to ~1e-12 of the step's energy.
+    """
+
     soc: float  # SOC at the end of the step
     current_a: float  # positive charges (constant over the step)
     voltage_v: float  # step-mean terminal voltage
@@ -388,11 +315,11 @@ class StepResult:
     e_terminal_j: float  # accepted terminal energy, power_w * dt
     e_stored_j: float  # change of 3600 Q integral_0^SOC OCV (current Q)
     e_rc_stored_j: float  # change of sum 1/2 C_k v_k^2
-    loss_r0_j: float
-    loss_rc_j: float
-    loss_coulombic_j: float
-    loss_self_discharge_j: float
-    loss_fade_j: float
+    loss_r0_j: float  # I^2 R0 dt
+    loss_rc_j: float  # sum_k integral v_k^2 / R_k dt
+    loss_coulombic_j: float  # (1 - eta) I OCV_mean dt, charging only
+    loss_self_discharge_j: float  # 3600 Q dSOC_self OCV_mean
+    loss_fade_j: float  # 3600 (Q_start - Q_end) integral_0^SOC1 OCV
 
     @property
     def loss_j(self) -> float:
@@ -406,19 +333,6 @@ def _as_state(state, p: BatteryParams) -> BatteryState:
     if isinstance(state, BatteryState):
         return state
     return BatteryState.initial(p, float(state))
-
-
-def _rc_factors(x: float) -> tuple[float, float, float, float]:
-    """For x = dt / tau: e = e^{-x}, om = 1 - e, g = om / x, h = 1 - g (series for small x)."""
-    e = math.exp(-x)
-    om = -math.expm1(-x)
-    if x < 1e-3:
-        h = x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0))))
-        g = 1.0 - h
-    else:
-        g = om / x
-        h = 1.0 - g
-    return e, om, g, h
 
 
 def _infeasible(st: BatteryState, p: BatteryParams) -> StepResult:
@@ -451,10 +365,26 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
     """Advance the pack by ``dt_s`` under a requested terminal power (positive charges).
 
     The current is constant over the step and makes the step-mean terminal power equal the
-    request, unless a charge limit cuts it (``limited``) or a discharge is impossible
-    (``feasible`` False, state unchanged). ``v_floor``: the lowest step-mean terminal
-    voltage a discharge may reach (default ``p.v_min``). See the module docstring for the
-    equations. ``state`` may be a bare SOC (a new, rested pack), for old callers.
+    request, P = I (OCV_mean + sum a_k + I (R0 + sum b_k)), unless a charge limit cuts it
+    (``limited``) or a discharge is impossible (``feasible`` False, state unchanged). See the
+    module docstring for the equations and the limits.
+
+    Parameters
+    ----------
+    state : BatteryState or float
+        The pack before the step, or a bare SOC (a new, rested pack, for old callers).
+    power_w : float
+        Requested step-mean terminal power [W], positive charging.
+    dt_s : float
+        Step length [s], >= 0.
+    p : BatteryParams
+    v_floor : float, optional
+        The lowest step-mean terminal voltage a discharge may reach [V] (default ``p.v_min``).
+
+    Returns
+    -------
+    StepResult
+        The accepted power, the current, the voltages, the end state and every energy term.
     """
     # Plain float arithmetic on the constants of ``p.step_constants``; current_for_power_a,
     # the charge limits, the SOC change and the usual case of the OCV mean are written out in
@@ -612,6 +542,20 @@ def step_current(state: BatteryState, current_a: float, dt_s: float, p: BatteryP
     The bare circuit, for tests and analyses: no charger limits (CC, CV, termination) and no
     voltage floor; infeasible (state unchanged) only if the SOC would leave [0, 1]. The
     energy terms are those of ``step``.
+
+    Parameters
+    ----------
+    state : BatteryState or float
+        The pack before the step, or a bare SOC (a new, rested pack).
+    current_a : float
+        I [A], positive charging.
+    dt_s : float
+        Step length [s], >= 0.
+    p : BatteryParams
+
+    Returns
+    -------
+    StepResult
     """
     st = _as_state(state, p)
     if dt_s < 0.0:

@@ -11,9 +11,8 @@ whole stretch (compiled with numba: ``stretch_kernels.iterate`` and its kernels)
 * SOC path from a sequential cumulative sum of the gains (coulombic efficiency and
   self-discharge; capacity from the throughput when fade is on), with the additions in the
   same order as the scalar step (so identical currents give bit-identical SOCs);
-* step-mean OCV over [SOC_k, SOC_k+1]: the exact mean of the piecewise-linear table, the
-  scalar's own formula inside one segment, ``battery``'s segment-wise integral where a step
-  crosses a knot;
+* step-mean OCV over [SOC_k, SOC_k+1]: the exact mean of the piecewise-linear table
+  (``OcvTable.mean``'s arithmetic, on the table's arrays ``p.ocv.stacked``);
 * RC voltages from the linear recursion v_{k+1} = e v_k + R (1 - e) I_k;
 * new currents from the quadratic of ``battery.step``; repeat until every current changes
   by <= 1e-13 relative (a fixed-point iteration over the whole stretch, each update
@@ -248,7 +247,7 @@ def probe(st: BatteryState, power_w: float, dt_s: float, p: BatteryParams, v_flo
 
 def _for_dt_array(p: BatteryParams, dt: np.ndarray):
     """``p.step_constants.for_dt`` for an array of step lengths: the same factors, elementwise
-    (``battery._rc_factors`` per step, the same expressions: the same numbers)."""
+    (``battery_params._rc_factors`` per step, the same expressions: the same numbers)."""
     pairs = []
     b_sum = 0.0
     for k in range(2):

@@ -82,7 +82,7 @@ def check_inputs(P, dt):
 
 @cached_njit(error_model="numpy")
 def rc_factors_array(dt, tau):
-    """``battery._rc_factors(dt_k / tau)`` for every step (the same expressions): (e, om, g, h) arrays."""
+    """``battery_params._rc_factors(dt_k / tau)`` for every step (the same expressions): (e, om, g, h) arrays."""
     n = dt.size
     e, om, g, h = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     for k in range(n):
