@@ -29,11 +29,12 @@ cell) is an extrapolation below any manufacturer's discharge cut-off. See the fi
 Hysteresis between charge and discharge is left out.
 
 Scalar methods (``at``, ``integral``, ``mean``) work on Python floats and tuples (``bisect``
-on the knots, no numpy on scalars: the battery step calls them ~10,000 times per simulated
-year); ``voltage_v``, ``integral_array`` and ``soc_at`` are their numpy forms for arrays. The
-compiled kernels of ``hardware.stretch_kernels`` take ``OcvTable.stacked`` and write the
-same lookups out (numba cannot call these methods); ``tests/test_stretch.py`` pins them to
-these methods.
+on the knots, no numpy on scalars), for the scalar code of the battery step and the power
+bus; ``voltage_v``, ``integral_array`` and ``soc_at`` are their numpy forms for arrays. Two
+lookups are written out elsewhere and pinned to these methods by tests: in ``battery.step``
+(the one-segment mean of its current's loop, the end state's integrals and OCV, for speed;
+``tests/test_battery.py``) and in the compiled kernels of ``hardware.stretch_kernels``, which
+take ``OcvTable.stacked`` (numba cannot call these methods; ``tests/test_stretch.py``).
 """
 
 from __future__ import annotations
