@@ -84,7 +84,7 @@ at the end of a step (``voltage_end_v``) can lie beyond them, e.g. ~20 mV above 
 the first minute-long CV step of the defaults. The state after a step keeps the RC voltages,
 the charger's on/off flag, the faded capacity (always recomputed from Q0 and the throughput)
 and the throughput; a caller that passes a bare SOC instead gets a rested new pack each
-step (kept for old callers; it loses all of that).
+step (for callers without a state; it loses all of that).
 
 OCV table
 ---------
@@ -372,7 +372,7 @@ def step(state: BatteryState, power_w: float, dt_s: float, p: BatteryParams,
     Parameters
     ----------
     state : BatteryState or float
-        The pack before the step, or a bare SOC (a new, rested pack, for old callers).
+        The pack before the step, or a bare SOC (a new, rested pack, for callers without a state).
     power_w : float
         Requested step-mean terminal power [W], positive charging.
     dt_s : float
