@@ -1,7 +1,7 @@
-"""The Thevenin battery model (raccoonsim/battery.py) against hand-computed and analytic values,
-its energy identity, its charger limits, and two independent references: the ``thevenin``
-package (a DAE equivalent-circuit model integrated by SUNDIALS IDA) and scipy's solve_ivp of
-the same ODEs written out here.
+"""The Thevenin battery model (raccoonsim/hardware/battery.py, its OCV table in
+hardware/ocv.py) against hand-computed and analytic values, its energy identity, its charger
+limits, and two independent references: the ``thevenin`` package (a DAE equivalent-circuit
+model integrated by SUNDIALS IDA) and scipy's solve_ivp of the same ODEs written out here.
 
 Sign convention: positive current and power charge the pack (``thevenin`` uses the opposite).
 """
@@ -94,6 +94,160 @@ def test_params_from_scenario_carry_every_key():
     assert (p.coulombic_efficiency, p.self_discharge_per_month, p.fade_per_full_cycle) == (0.99, 0.03, 2e-4)
     st = bat.BatteryState.initial(p, 0.7)
     assert st == bat.BatteryState(0.7, (0.0, 0.0), 3.0, 0.0, True)
+
+
+# ---- the OCV table (hardware/ocv.py) ---------------------------------------------------------
+def _by_hand_integral(s: np.ndarray, v: np.ndarray, x: float) -> float:
+    """integral_0^x of the table, trapezoids summed here segment by segment (x inside the table)."""
+    total = 0.0
+    for k in range(len(s) - 1):
+        if x <= s[k]:
+            break
+        hi = min(x, s[k + 1])
+        v_hi = v[k] + (v[k + 1] - v[k]) * (hi - s[k]) / (s[k + 1] - s[k])
+        total += 0.5 * (v[k] + v_hi) * (hi - s[k])
+    return total
+
+
+def test_the_ocv_table_is_the_csv_interpolated_integrated_and_averaged():
+    """OcvTable (p.ocv) against the csv read here: OCV at and between the knots and held beyond
+    them, the exact integral (trapezoids by hand), the interval mean, the array forms and the
+    inverse."""
+    s, v_csv = _read_table()
+    ocv = _params().ocv  # the default window is the csv's: its voltages to the last bit or so
+    assert ocv.soc_knots == tuple(s)
+    np.testing.assert_allclose(ocv.ocv_knots_v, v_csv, rtol=1e-15, atol=0.0)
+    v = np.array(ocv.ocv_knots_v)
+    rng = np.random.default_rng(3)
+    for k in range(len(s)):
+        assert ocv.at(s[k]) == v[k] and ocv.voltage_v(s[k]) == v[k]
+        assert ocv.integral(s[k]) == pytest.approx(_by_hand_integral(s, v, s[k]), rel=1e-14, abs=0.0)
+        assert ocv.knot_integral_v[k] == pytest.approx(_by_hand_integral(s, v, s[k]), rel=1e-14, abs=0.0)
+    assert ocv.at(-0.3) == v[0] and ocv.at(1.3) == v[-1] and math.isnan(ocv.at(math.nan))
+    assert ocv.integral(-0.3) == 0.0 and ocv.integral(1.3) == ocv.integral(1.0)
+    for x in rng.uniform(0.0, 1.0, 300):
+        k = int(np.searchsorted(s, x, "right")) - 1
+        assert ocv.at(x) == pytest.approx(v[k] + (v[k + 1] - v[k]) * (x - s[k]) / (s[k + 1] - s[k]), rel=1e-15)
+        assert ocv.integral(x) == pytest.approx(_by_hand_integral(s, v, x), rel=1e-14)
+        y = rng.uniform(0.0, 1.0)
+        want = (_by_hand_integral(s, v, max(x, y)) - _by_hand_integral(s, v, min(x, y))) / abs(x - y)
+        assert ocv.mean(x, y) == ocv.mean(y, x) == pytest.approx(want, rel=1e-11)
+    # inside one segment the mean is OCV at the midpoint; an empty interval is OCV there
+    assert ocv.mean(0.42, 0.44) == pytest.approx(ocv.at(0.43), rel=1e-15)
+    assert ocv.mean(0.42, 0.42) == ocv.at(0.42)
+    # beyond the ends OCV is held: the mean over [-0.1, 0] is v_0, over [1, 1.2] v_n-1
+    assert ocv.mean(-0.1, 0.0) == pytest.approx(v[0]) and ocv.mean(1.0, 1.2) == pytest.approx(v[-1])
+    x = rng.uniform(0.0, 1.0, 2000)
+    np.testing.assert_allclose(ocv.voltage_v(x), [ocv.at(a) for a in x], rtol=1e-15)
+    np.testing.assert_allclose(ocv.integral_array(x), [ocv.integral(a) for a in x], rtol=1e-14)
+    np.testing.assert_allclose(ocv.soc_at(ocv.voltage_v(x)), x, rtol=1e-12, atol=1e-15)
+    assert ocv.soc_at(3.0) == 0.0 and ocv.soc_at(9.0) == 1.0
+    with pytest.raises(ValueError, match="rise strictly"):
+        bat.OcvTable((0.0, 0.5, 1.0), (4.0, 4.0, 8.0)).soc_at(6.0)
+    with pytest.raises(ValueError, match="increasing"):
+        bat.OcvTable((0.0, 0.5, 0.5), (4.0, 5.0, 8.0))
+
+
+def test_the_stored_energy_is_the_ocv_tables_integral():
+    """stored_energy_wh (numpy, any shape) and stored_energy_j (scalar) are Q times
+    p.ocv.integral_array and p.ocv.integral: the same energy, to round-off, clipped to SOC 0..1."""
+    p = _params()
+    soc = np.random.default_rng(4).uniform(-0.1, 1.1, 500)
+    want = np.array([p.ocv.integral(min(max(x, 0.0), 1.0)) for x in soc]) * p.capacity_ah
+    np.testing.assert_allclose(bat.stored_energy_wh(soc, p), want, rtol=1e-14)
+    assert bat.stored_energy_wh(soc.reshape(20, 25), p).shape == (20, 25)
+    for x in soc[:50]:
+        st = bat.BatteryState(float(x), (0.0, 0.0), 1.7)
+        assert bat.stored_energy_j(st, p) == 3600.0 * 1.7 * p.ocv.integral(min(max(x, 0.0), 1.0))
+        assert bat.stored_energy_wh(x, p, 1.7) == pytest.approx(bat.stored_energy_j(st, p) / 3600.0, rel=1e-14)
+
+
+def test_the_steps_written_out_ocv_lookups_are_the_ocv_tables_methods(monkeypatch):
+    """step writes out, for speed, OcvTable.mean's one-segment branch (in its current loop) and
+    OcvTable.integral and .at (for the end state): their results are the methods' to the bit.
+
+    The loop's mean is seen where it is the step's only term: at zero power on a rested pack
+    only self-discharge moves the SOC, the current is exactly 0 and the step-mean voltage is
+    exactly the mean OCV over [SOC0, SOC1]. The end state's lookups are seen in e_stored_j
+    (3600 (Q1 integral(SOC1) - Q0 integral(SOC0))) and voltage_end_v (OCV(SOC1) + I R0 + v1 + v2)
+    of random steps: knots, both directions, across knots, up to full and empty, with fade."""
+    from raccoonsim.hardware.ocv import OcvTable
+
+    calls = []
+    real_mean = OcvTable.mean
+    monkeypatch.setattr(OcvTable, "mean", lambda self, a, b: calls.append((a, b)) or real_mean(self, a, b))
+    rng = np.random.default_rng(8)
+    knots = np.array(_params().soc_knots)
+    socs = np.concatenate([knots[:-1], np.nextafter(knots[1:], 0.0), knots[1:-1] + 2e-4, rng.uniform(0.0, 1.0, 1500)])
+    inside = 0
+    for sd in (0.01, 0.5):
+        p = _params(self_discharge_per_month=sd, rc2_resistance_ohm=0.02)
+        for dt in (60.0, 3600.0, 86400.0):
+            for s0 in socs:
+                st = bat.BatteryState.initial(p, float(s0))
+                n = len(calls)
+                r = bat.step(st, 0.0, dt, p)
+                assert r.feasible and r.current_a == 0.0 and (r.soc < s0 or s0 == 0.0)
+                assert r.voltage_v == real_mean(p.ocv, float(s0), r.soc), (sd, dt, s0)
+                inside += len(calls) == n  # the written-out branch alone
+    assert 0.2 < inside / (6 * len(socs)) < 1.0  # both ways taken
+    for p in (_params(), _params(rc2_resistance_ohm=0.03, fade_per_full_cycle=0.01, coulombic_efficiency=0.97,
+                                 self_discharge_per_month=0.1)):
+        for s0 in socs:
+            st = bat.BatteryState(float(s0), (float(rng.uniform(-0.02, 0.02)), 0.004), 1.9, 40.0, True)
+            for w, dt in ((-1.5, 60.0), (2.5, 60.0), (-0.3, 3600.0), (4.0, 3600.0), (0.0, 60.0)):
+                r = bat.step(st, w, dt, p, v_floor=0.0)
+                if not r.feasible:
+                    continue
+                q0, q1 = st.capacity_ah, r.state.capacity_ah
+                assert r.e_stored_j == 3600.0 * (q1 * p.ocv.integral(r.soc) - q0 * p.ocv.integral(float(s0)))
+                v1, v2 = r.state.v_rc
+                assert r.voltage_end_v == p.ocv.at(r.soc) + r.current_a * p.r0_ohm + v1 + v2
+    # SOC1 exactly on a knot, from the segment below and from the one above (this table, and
+    # one of random knots: its roundings differ)
+    import dataclasses
+
+    p = _params(rc2_resistance_ohm=0.03)
+    random_knots = np.concatenate([[0.0], np.sort(rng.uniform(0.0, 1.0, 30)), [1.0]])
+    random_table = dataclasses.replace(p, soc_knots=tuple(random_knots),
+                                       ocv_knots_v=tuple(4.0 + np.cumsum(rng.uniform(0.01, 0.3, 32))))
+    on_knot = 0
+    for p, knot in [(p, x) for x in knots] + [(random_table, x) for x in random_knots]:
+        for delta in np.concatenate([-np.geomspace(1e-9, 0.004, 60), np.geomspace(1e-9, 0.004, 60)]):
+            s0 = float(knot - delta)
+            if not 0.0 <= s0 <= 1.0:
+                continue
+            st = bat.BatteryState(s0, (0.01, -0.003), 2.0, 0.0, True)
+            r = bat.step_current(st, float(delta) * 3600.0 * 2.0 / 60.0, 60.0, p)
+            if not (r.feasible and r.soc == knot):
+                continue
+            on_knot += 1
+            assert r.e_stored_j == 3600.0 * (2.0 * p.ocv.integral(r.soc) - 2.0 * p.ocv.integral(s0))
+            v1, v2 = r.state.v_rc
+            assert r.voltage_end_v == p.ocv.at(r.soc) + r.current_a * p.r0_ohm + v1 + v2
+    assert on_knot > 400
+
+
+def test_params_pickle_with_their_ocv_table_and_without_the_step_constants():
+    """BatteryParams go to Dask workers pickled: the copy is equal, its OcvTable rebuilt (frozen
+    arrays, the same numbers), its StepConstants (a per-process memo) left out and rebuilt on
+    first use; a step on the copy is the same step to the bit."""
+    import copy
+    import pickle
+
+    p = _params(rc2_resistance_ohm=0.03, self_discharge_per_month=0.02, coulombic_efficiency=0.98)
+    st = bat.BatteryState(0.47, (0.01, -0.002), 1.9, 3.0, True)
+    results = [bat.step(st, w, 60.0, p) for w in (-1.0, 2.0, 0.0)]
+    assert isinstance(p.__dict__.get("step_constants"), bat.StepConstants)  # built by the steps
+    for q in (pickle.loads(pickle.dumps(p)), copy.deepcopy(p)):
+        assert q == p and q.ocv == p.ocv and "step_constants" not in q.__dict__
+        for name in ("soc_knots", "ocv_knots_v", "rise_v", "width", "knot_integral_v"):
+            assert getattr(q.ocv, name) == getattr(p.ocv, name)
+        np.testing.assert_array_equal(q.ocv.stacked, p.ocv.stacked)
+        assert not q.ocv.stacked.flags.writeable and q.ocv.arrays.soc.base is q.ocv.stacked
+        assert [bat.step(st, w, 60.0, q) for w in (-1.0, 2.0, 0.0)] == results
+    table = pickle.loads(pickle.dumps(p.ocv))
+    assert table == p.ocv and not table.stacked.flags.writeable
 
 
 # ---- RC dynamics ----------------------------------------------------------------------------
