@@ -135,16 +135,6 @@ def ocv_v(soc, p: BatteryParams):
     return p.ocv.voltage_v(soc)
 
 
-def _ocv(s: float, p: BatteryParams) -> float:
-    """``p.ocv.at(s)``, for the power bus until it calls that itself."""
-    return p.ocv.at(s)
-
-
-def _ocv_integral(s: float, p: BatteryParams) -> float:
-    """``p.ocv.integral(s)``, for the power bus until it calls that itself."""
-    return p.ocv.integral(s)
-
-
 def open_circuit_voltage(state: BatteryState, p: BatteryParams) -> float:
     """The fully relaxed rest voltage of the pack, OCV(SOC) (no RC voltages).
 

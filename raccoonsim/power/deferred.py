@@ -114,7 +114,7 @@ class Deferred:
                 r_sum += r_k
 
         def safe(soc: float) -> bool:
-            ocv = bat._ocv(soc, params)
+            ocv = params.ocv.at(soc)
             return ocv - i_cap * params.r0_ohm + rc_low >= v_ok and i_cap * r_sum <= 0.4 * ocv
 
         if st.soc <= self.MIN_SOC or not safe(st.soc):
@@ -139,9 +139,9 @@ class Deferred:
         # e + sd t v_min(s0) 3600 Q < E
         room = st.soc - lo
         shift = rc_low - i_cap * params.r0_ohm
-        v_lo = bat._ocv(lo, params) + shift
-        v_top = bat._ocv(st.soc, params) + shift
-        v_mean = (max(bat._ocv_integral(st.soc, params) - bat._ocv_integral(lo, params), 0.0) / room + shift
+        v_lo = params.ocv.at(lo) + shift
+        v_top = params.ocv.at(st.soc) + shift
+        v_mean = (max(params.ocv.integral(st.soc) - params.ocv.integral(lo), 0.0) / room + shift
                   if room > 0.0 else v_lo)  # (no room: safe only at the SOC itself)
         # (the OCV table rises with SOC: the mean lies in [v_lo, v_top]; clamped there against
         # the round-off of a difference of integrals over a tiny room)
