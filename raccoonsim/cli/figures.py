@@ -72,6 +72,7 @@ def plot_control(
     import pandas as pd
 
     from ..hardware import motor as mot
+    from ..hardware import speed_loop
     from ..config.loading import scenario_from_dict
     from ..outputs.writer import read_metadata
     from ..outputs.plots import control_png, moves_from_events
@@ -88,7 +89,7 @@ def plot_control(
     geom = WireGeometry.from_wire(sc.wire)
     p = mot.MotorParams.from_scenario(sc.robot, rail_v=sc.converters.boost_output_v)
     d = 1.0 if x1 > x0 else -1.0
-    trace = mot.simulate_move(abs(x1 - x0), lambda s: float(geom.slope_at(x0 + d * s)), d, p)
+    trace = speed_loop.simulate_move(abs(x1 - x0), lambda s: float(geom.slope_at(x0 + d * s)), d, p)
     when = sc.start_timestamp() + pd.Timedelta(seconds=t0)
     path = out if out is not None else run_dir / f"control-move-{move}.png"
     control_png(trace, sc.robot.speed_m_s, path,

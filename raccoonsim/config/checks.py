@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..hardware import motor
+from ..hardware import speed_loop
 from ..hardware.sensors import SHUNT_FS_GAIN1_V
 from ..hardware.mppt import SETTLE_BAND, MpptParams, iv_curve
 from ..hardware.wire import WireGeometry
@@ -41,7 +42,7 @@ LOOP_KEYS = ("pid_kp", "pid_ki", "pid_kd", "pid_period_s", "motor_inertia_kg_m2"
 
 
 class _ConstantSlope:
-    """A wire of one slope everywhere (what :func:`raccoonsim.hardware.motor.move_profile` reads of a wire)."""
+    """A wire of one slope everywhere (what :func:`raccoonsim.hardware.speed_loop.move_profile` reads of a wire)."""
 
     def __init__(self, slope_rad: float):
         self.slope_rad = slope_rad
@@ -54,7 +55,7 @@ class _ConstantSlope:
 def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
     """The speed PID must start the robot from rest and settle at the cruise speed.
 
-    The run simulates each start-up (:func:`raccoonsim.hardware.motor.move_profile`) when the robot
+    The run simulates each start-up (:func:`raccoonsim.hardware.speed_loop.move_profile`) when the robot
     first moves from a slope; here the same start-ups, on the level and on the wire's steepest
     climb and descent, both ways, so that gains that cannot do it fail before the run.
     """
@@ -69,7 +70,7 @@ def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
     for theta in sorted(candidates):
         for direction in (1.0, -1.0):
             try:
-                motor.move_profile(1.0, 1.0 + 0.01 * direction, _ConstantSlope(theta), motor_params)
+                speed_loop.move_profile(1.0, 1.0 + 0.01 * direction, _ConstantSlope(theta), motor_params)
             except ValueError as exc:
                 if "did not finish" in str(exc) or "stall" in str(exc) or "cannot move" in str(exc):
                     key = "speed_m_s"

@@ -149,7 +149,7 @@ def control_png(trace, setpoint_m_s: float, path: Path, title: str) -> Path:
     """The speed loop over one move: H-bridge duty cycle, speed against the set point, rail power.
 
     Like the paper's control-signal figure (duty cycle in % as the robot travels); ``trace``
-    is a :class:`raccoonsim.hardware.motor.MoveTrace`.
+    is a :class:`raccoonsim.hardware.speed_loop.MoveTrace`.
     """
     import matplotlib
 

@@ -165,7 +165,7 @@ class PowerBus:
         """Begin a move now; returns its duration [s] (0 if already there or dead).
 
         The speed PID holds the cruise speed; the move's duration, energy and mean duty come
-        from :func:`raccoonsim.hardware.motor.move_profile` over the wire's slopes (start-up
+        from :func:`raccoonsim.hardware.speed_loop.move_profile` over the wire's slopes (start-up
         included), and the bus draws the move's mean power at the motor rail throughout it.
         """
         if abs(target_m - self.position_m) < 1e-12 or not self.alive:

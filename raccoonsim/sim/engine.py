@@ -34,6 +34,7 @@ from ..environment.faults import FaultSchedule
 from ..environment.field import component_seeds, power_field
 from ..environment.solar import SunTable
 from ..hardware import motor as mot
+from ..hardware import speed_loop
 from ..hardware import mppt
 from ..hardware.wire import WireGeometry
 from ..outputs.writer import RunWriter, provenance
@@ -172,7 +173,7 @@ class Engine:
 
     def move_cost(self, x0_m: float, x1_m: float) -> tuple[float, float]:
         """(duration [s], motor-rail energy [J]) of a move on this wire with this drive."""
-        return mot.move_rail_cost(x0_m, x1_m, self.wire, self.motor)
+        return speed_loop.move_rail_cost(x0_m, x1_m, self.wire, self.motor)
 
     # ---- processes ---------------------------------------------------------------------
     def _days(self, env: simpy.Environment, bus: PowerBus):

@@ -33,6 +33,7 @@ from ..environment.solar import SunTable
 from ..hardware import battery as bat
 from ..hardware import converters as conv
 from ..hardware import motor as mot
+from ..hardware import speed_loop
 from ..schema.scenario import Mission
 
 
@@ -40,7 +41,7 @@ def move_battery_cost(x0_m: float, x1_m: float, geometry, motor: mot.MotorParams
                       boost: conv.ConverterParams) -> tuple[float, float]:
     """A move's duration and battery-side energy: the rail's mean power through the boost.
 
-    E = P_in(P) T, with T and the mean rail power P of :func:`raccoonsim.hardware.motor.move_rail_power`
+    E = P_in(P) T, with T and the mean rail power P of :func:`raccoonsim.hardware.speed_loop.move_rail_power`
     and P_in the boost's input power (:func:`raccoonsim.hardware.converters.drawn_w`).
 
     Parameters
@@ -59,7 +60,7 @@ def move_battery_cost(x0_m: float, x1_m: float, geometry, motor: mot.MotorParams
     tuple of float
         (duration [s], battery-side energy [J]).
     """
-    dur, w = mot.move_rail_power(x0_m, x1_m, geometry, motor)
+    dur, w = speed_loop.move_rail_power(x0_m, x1_m, geometry, motor)
     return dur, float(conv.drawn_w(w, boost)) * dur
 
 

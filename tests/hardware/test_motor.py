@@ -15,6 +15,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq, fsolve
 
 from raccoonsim.hardware import motor as mot
+from raccoonsim.hardware import speed_loop
 from raccoonsim.hardware import wire as wire_mod
 from raccoonsim.schema.geometry import catenary_length_m
 from raccoonsim.schema.scenario import Robot, Wire
@@ -99,7 +100,7 @@ def test_forty_degree_climb_at_cruise_with_duty_below_one(p):
     assert cur == pytest.approx(i, rel=1e-12)
     assert pw == pytest.approx(0.756971, rel=1e-6), f"40 deg climb at 1 m/min draws {pw:.4f} W"
     # and the loop holds it: a simulated climb ends at 1 m/min with that duty, never saturated
-    tr = mot.simulate_move(0.05, DEG40, 1, p)
+    tr = speed_loop.simulate_move(0.05, DEG40, 1, p)
     assert tr.speed_m_s[-1] * 60 == pytest.approx(1.0, rel=1e-4)
     assert tr.duty[-1] == pytest.approx(0.477044, rel=1e-4)
     assert tr.duty.max() < 1.0
@@ -127,7 +128,7 @@ def test_cruise_unreachable_runs_at_full_duty(p):
 
 
 def test_pid_step_response_reaches_cruise_and_the_steady_duty(p):
-    tr = mot.simulate_move(0.1, 0.0, 1, p)  # 6 s of travel
+    tr = speed_loop.simulate_move(0.1, 0.0, 1, p)  # 6 s of travel
     v = tr.speed_m_s * 60
     t = tr.t_s
     inside = np.abs(v - 1.0) <= 0.02
@@ -152,7 +153,7 @@ def test_pid_anti_windup_after_a_saturated_stretch(p):
     i40 = (0.05 * 20 * G * math.cos(DEG40) + 20 * G * math.sin(DEG40)) * 0.02 / 9.8 / 0.2 + 0.03
     assert float(mot.max_speed_m_s(DEG40, 1, h)) * 60 == pytest.approx((12 - 8 * i40) / 0.2 * 0.02 / 28 * 60,
                                                                         rel=1e-12)
-    tr = mot.simulate_move(0.2, lambda s: DEG40 if s < 0.02 else 0.0, 1, h)
+    tr = speed_loop.simulate_move(0.2, lambda s: DEG40 if s < 0.02 else 0.0, 1, h)
     v = tr.speed_m_s * 60
     j = int(np.argmax(tr.position_m >= 0.02))
     assert tr.duty[j - 1] > 0.9  # saturated just before the transition
@@ -177,7 +178,7 @@ def test_proportional_gain_has_the_discrete_stability_limit(p):
     assert kp_max == pytest.approx(0.46515, abs=1e-4)
 
     def settled(kp):
-        tr = mot.simulate_move(0.05, 0.0, 1, dataclasses.replace(p, pid_kp=kp))  # 3 s
+        tr = speed_loop.simulate_move(0.05, 0.0, 1, dataclasses.replace(p, pid_kp=kp))  # 3 s
         late = tr.t_s > 2.0
         return bool(np.all(np.abs(tr.speed_m_s[late] * 60 - 1.0) < 0.02))
 
@@ -187,7 +188,7 @@ def test_proportional_gain_has_the_discrete_stability_limit(p):
 
 def test_long_move_energy_is_steady_state_plus_a_bounded_transient(p):
     dist = 2.0  # 120 s at cruise
-    tr = mot.simulate_move(dist, 0.0, 1, p)
+    tr = speed_loop.simulate_move(dist, 0.0, 1, p)
     t_steady = dist / (1 / 60)  # 120 s
     e_steady = P_LEVEL * t_steady  # 0.1862768 * 120 = 22.35322 J
     extra_e = tr.total_energy_j - e_steady
@@ -221,8 +222,8 @@ def test_move_profile_matches_simulate_move_on_a_straight_sloped_wire(p, x0, x1)
     # 20 m span, anchors 8 m and 12 m: slope atan(4 / 20) = 11.31 deg
     g = WireGeometry.from_span(20.0, 8.0, 12.0, 0.0)
     d = 1 if x1 > x0 else -1
-    tr = mot.simulate_move(abs(x1 - x0), math.atan(0.2), d, p)
-    ms = mot.move_profile(x0, x1, g, p)
+    tr = speed_loop.simulate_move(abs(x1 - x0), math.atan(0.2), d, p)
+    ms = speed_loop.move_profile(x0, x1, g, p)
     assert ms.distance_m == pytest.approx(abs(x1 - x0))
     assert ms.duration_s == pytest.approx(tr.duration_s, rel=0.01)
     assert ms.energy_j == pytest.approx(tr.total_energy_j, rel=0.01)
@@ -234,8 +235,8 @@ def test_move_profile_matches_simulate_move_on_a_straight_sloped_wire(p, x0, x1)
 def test_move_profile_matches_simulate_move_on_a_catenary(p):
     g = WireGeometry.from_span(30.0, 8.0, 12.0, 1.5)  # lowest point inside the span (see below)
     x0, x1 = 3.0, 6.0  # across the vertex: descending, then climbing
-    tr = mot.simulate_move(x1 - x0, lambda s: float(g.slope_at(x0 + s)), 1, p)
-    ms = mot.move_profile(x0, x1, g, p)
+    tr = speed_loop.simulate_move(x1 - x0, lambda s: float(g.slope_at(x0 + s)), 1, p)
+    ms = speed_loop.move_profile(x0, x1, g, p)
     assert ms.duration_s == pytest.approx(tr.duration_s, rel=0.01)
     assert ms.energy_j == pytest.approx(tr.total_energy_j, rel=0.01)
 
@@ -247,15 +248,15 @@ def test_a_load_beyond_the_stall_torque_raises(p):
     heavy = dataclasses.replace(p, mass_kg=200.0)
     assert float(mot.max_speed_m_s(DEG40, 1, heavy)) == 0.0
     with pytest.raises(ValueError, match="stall"):
-        mot.simulate_move(0.1, DEG40, 1, heavy)
+        speed_loop.simulate_move(0.1, DEG40, 1, heavy)
     with pytest.raises(ValueError, match="cannot move"):
-        mot.move_profile(0.0, 3.0, WireGeometry.from_span(20.0, 8.0, 25.0, 0.0), heavy)  # 40.4 deg
+        speed_loop.move_profile(0.0, 3.0, WireGeometry.from_span(20.0, 8.0, 25.0, 0.0), heavy)  # 40.4 deg
     assert float(mot.max_speed_m_s(DEG40, 1, dataclasses.replace(p, mass_kg=20.0))) > 0.0
 
 
 def test_holding_still_costs_nothing(p):
     g = WireGeometry.from_span(20.0, 8.0, 12.0, 0.0)
-    ms = mot.move_profile(4.0, 4.0, g, p)
+    ms = speed_loop.move_profile(4.0, 4.0, g, p)
     assert (ms.duration_s, ms.energy_j, ms.mean_power_w) == (0.0, 0.0, 0.0)
 
 
@@ -412,16 +413,16 @@ def test_on_a_straight_wire_a_move_depends_only_on_its_length_and_direction(p, h
     assert g.curvature_1_m == 0.0
     for x0, x1 in ((6.0, 6.3), (9.7, 11.65), (13.25, 5.45), (12.7, 14.649999999999999), (3.1, 2.9)):
         length = abs(x1 - x0)
-        assert mot.move_profile(x0, x1, g, p) == mot.move_profile(0.0, math.copysign(length, x1 - x0), g, p)
+        assert speed_loop.move_profile(x0, x1, g, p) == speed_loop.move_profile(0.0, math.copysign(length, x1 - x0), g, p)
 
 
 def test_a_moves_rail_cost_is_move_profiles_time_and_mean_power(p):
     geom = WireGeometry.from_wire(Wire(height_b_m=6.0, sag_m=0.5))
     for x0, x1 in ((2.0, 25.0), (25.0, 2.0), (10.0, 10.4)):
-        ms = mot.move_profile(x0, x1, geom, p)
-        assert mot.move_rail_power(x0, x1, geom, p) == (ms.duration_s, ms.mean_power_w)
-        dur, e = mot.move_rail_cost(x0, x1, geom, p)
+        ms = speed_loop.move_profile(x0, x1, geom, p)
+        assert speed_loop.move_rail_power(x0, x1, geom, p) == (ms.duration_s, ms.mean_power_w)
+        dur, e = speed_loop.move_rail_cost(x0, x1, geom, p)
         assert dur == ms.duration_s
         assert e == ms.mean_power_w * ms.duration_s  # P T, the same product the planners used
         assert e == pytest.approx(ms.energy_j, rel=1e-12)
-    assert mot.move_rail_cost(7.0, 7.0, geom, p) == (0.0, 0.0)
+    assert speed_loop.move_rail_cost(7.0, 7.0, geom, p) == (0.0, 0.0)

@@ -14,6 +14,7 @@ import pytest
 import raccoonsim
 from raccoonsim.environment.solar import first_time_above
 from raccoonsim.sim.mission import need_until_sun_j, should_start, task_energy_j
+from raccoonsim.hardware import speed_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 MON = str(ROOT / "scenarios" / "crystal-cove-monitoring.yaml")
@@ -163,7 +164,6 @@ def _hand_arbitration_case(reserve_soc=0.2, sun_at_s=30000.0):
 
 def test_the_arbitration_by_hand():
     from raccoonsim.hardware import battery as bat
-    from raccoonsim.hardware import motor as mot
     from raccoonsim.sim.mission import arbitrate
 
     m, uplink, sample, kw = _hand_arbitration_case()
@@ -203,7 +203,7 @@ def test_the_arbitration_by_hand():
     # a sample 4 m away: each way the move's rail power through the boost (1 / 0.8) for its time,
     # plus 100 s of the payload's (0.2 + 0.5) / 0.8 - 0.25 = 0.625 W
     s = arbitrate(sample, 9980.0, 10.0, m, **kw)
-    there, back = (mot.move_rail_power(a_, b_, kw["geometry"], kw["motor"]) for a_, b_ in ((10.0, 14.0), (14.0, 10.0)))
+    there, back = (speed_loop.move_rail_power(a_, b_, kw["geometry"], kw["motor"]) for a_, b_ in ((10.0, 14.0), (14.0, 10.0)))
     assert s.task_j == pytest.approx(62.5 + there[1] / 0.8 * there[0] + back[1] / 0.8 * back[0], rel=1e-12)
     dur = 100.0 + there[0] + back[0]
     assert s.need_j == pytest.approx(0.25 * (30000.0 - (9980.0 + dur)), rel=1e-12)
@@ -219,7 +219,7 @@ def test_a_moves_battery_cost_is_its_rail_power_through_the_boost():
 
     geom, p = WireGeometry.from_wire(Wire()), mot.MotorParams.from_scenario(Robot())
     boost = ConverterParams(0.8, 12.0, quiescent_w=0.004)
-    ms = mot.move_profile(3.0, 11.0, geom, p)
+    ms = speed_loop.move_profile(3.0, 11.0, geom, p)
     dur, e = move_battery_cost(3.0, 11.0, geom, p, boost)
     assert dur == ms.duration_s
     assert e == pytest.approx((ms.mean_power_w / 0.8 + 0.004) * ms.duration_s, rel=1e-12)
