@@ -54,7 +54,13 @@ import numpy as np
 
 from .battery import SECONDS_PER_MONTH, BatteryParams, BatteryState, StepResult
 from .battery import step as battery_step
-from .stretch_kernels import EPS_SOC, REASONS, check_inputs, iterate, rc_factors_array, rc_scan
+from . import stretch_kernels as kernels
+from .stretch_kernels import EPS_SOC, REASONS
+
+# the kernels called from Python, each recovering from a damaged cache of compiled code
+check_inputs, iterate, rc_factors_array, rc_scan = (
+    kernels.RecoveringKernel(k) for k in (kernels.check_inputs, kernels.iterate, kernels.rc_factors_array,
+                                          kernels.rc_scan))
 
 
 def _reraise_signal(e: SystemError):

@@ -18,9 +18,14 @@ the kernels take the packed arrays that ``stretch._run`` prepares.
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import math
 import os
+import pickle
+import sys
 import tempfile
+import zlib
 
 import numba
 import numpy as np
@@ -32,6 +37,11 @@ EPS_V = 1e-11  # [V] margin on v_max / v_floor
 EPS_SOC = 1e-14  # margin on the SOC floor
 KAPPA_MAX = 0.5  # largest per-step contraction of the current's iteration accepted
 
+
+
+def _fallback_dir() -> str:
+    """The temporary cache directory of a read-only install (see :func:`cached_njit`)."""
+    return os.path.join(tempfile.gettempdir(), f"raccoonsim-numba-{getattr(os, 'getuid', lambda: 0)()}")
 
 
 def cached_njit(**options):
@@ -48,7 +58,7 @@ def cached_njit(**options):
             pass
         old = numba.config.CACHE_DIR
         try:
-            tmp = os.path.join(tempfile.gettempdir(), f"raccoonsim-numba-{getattr(os, 'getuid', lambda: 0)()}")
+            tmp = _fallback_dir()
             os.makedirs(tmp, exist_ok=True)
             numba.config.CACHE_DIR = tmp  # read when the function's cache is set up, i.e. now
             return numba.njit(cache=True, **options)(f)
@@ -57,6 +67,58 @@ def cached_njit(**options):
         finally:
             numba.config.CACHE_DIR = old
     return deco
+
+
+#: what numba raises when a cache file of these kernels is damaged (truncated, garbage, or
+#: written by another version): the index is a pickle, the code a compressed pickle
+CACHE_ERRORS = (pickle.UnpicklingError, EOFError, zlib.error, ValueError, TypeError, AttributeError, ImportError,
+                IndexError, KeyError)
+
+
+def cache_files() -> list[str]:
+    """This module's cache files (``stretch_kernels.*.nbi`` / ``.nbc``) wherever numba may keep
+    them: ``__pycache__`` beside this file, numba's ``CACHE_DIR``, the temporary fallback of
+    :func:`cached_njit`."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    roots = [os.path.join(here, "__pycache__"), _fallback_dir()]
+    if numba.config.CACHE_DIR:
+        roots.append(numba.config.CACHE_DIR)
+    found = set()
+    for root in roots:
+        for ext in ("nbi", "nbc"):
+            found.update(glob.glob(os.path.join(root, "**", f"stretch_kernels.*.{ext}"), recursive=True))
+    return sorted(found)
+
+
+class RecoveringKernel:
+    """A compiled kernel called from Python whose damaged on-disk cache is discarded, not fatal.
+
+    The first call loads the kernel's machine code from numba's cache; if that raises one of
+    :data:`CACHE_ERRORS`, this module's cache files are removed (they are the project's own,
+    rebuilt by compiling), one line says so on stderr, and the call is made again (numba then
+    compiles and caches afresh). Later calls go straight to the kernel.
+    """
+
+    def __init__(self, dispatcher):
+        self.dispatcher = dispatcher
+        self.loaded = False
+        self.__doc__ = dispatcher.__doc__
+
+    def __call__(self, *args):
+        if self.loaded:
+            return self.dispatcher(*args)
+        try:
+            out = self.dispatcher(*args)
+        except CACHE_ERRORS as exc:
+            files = cache_files()
+            for f in files:
+                with contextlib.suppress(OSError):
+                    os.remove(f)
+            print(f"raccoonsim: the compiled kernels' cache was damaged ({type(exc).__name__}); discarded "
+                  f"{len(files)} file(s) and compiling again", file=sys.stderr)
+            out = self.dispatcher(*args)
+        self.loaded = True
+        return out
 
 
 @cached_njit()
