@@ -169,11 +169,11 @@ def test_run_replaces_an_earlier_run_but_never_foreign_files(tmp_path, capsys):
     assert main(["run", DEFAULT, "--out", str(out), "--days", "1", "-q", "--no-plot"]) == 0
     assert main(["run", DEFAULT, "--out", str(out), "--days", "2", "-q", "--no-plot"]) == 0  # replaced
     assert len(pd.read_parquet(out / "timeseries.parquet")) == 2 * 1440
-    # what the other commands write into a run directory is the run's too
-    (out / "report.html").write_text("<html></html>")
-    (out / "control-move-3.png").write_bytes(b"png")
+    # what the other commands write into a run directory is the run's too (its manifest names it)
+    assert main(["report", str(out)]) == 0 and (out / "report.html").is_file()
+    assert main(["plot", "control", str(out), "--move", "1"]) == 0 and (out / "control-move-1.png").is_file()
     assert main(["run", DEFAULT, "--out", str(out), "--days", "1", "-q", "--no-plot"]) == 0
-    assert not (out / "report.html").exists()
+    assert not (out / "report.html").exists() and not (out / "control-move-1.png").exists()
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "field-notes.txt").write_text("do not delete")

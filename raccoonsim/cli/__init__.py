@@ -6,8 +6,10 @@ line on stderr and exit code 2, with no traceback and no output directory.
 
 Exit codes: 0 ok; 1 ``check`` found a scenario that is not energy-positive; 2 bad input;
 3 internal error (a bug, not the input: one line names it, ``RACCOONSIM_DEBUG=1`` shows the
-traceback; a failed ``run`` leaves neither ``DIR/`` nor ``DIR.partial/``); 130 interrupted
-(the days simulated so far are kept in ``DIR.partial/``).
+traceback; a failed fresh ``run`` leaves neither ``DIR/`` nor ``DIR.partial/`` of its own, a
+failed ``--resume`` keeps the interrupted run); 4 ``run``: no space left on the device (what was
+written is kept); 130 interrupted (the days simulated so far are kept in ``DIR.partial/``).
+The run directory's contract (manifest, lock, ``--resume``'s checks): ``docs/outputs.md``.
 """
 
 from __future__ import annotations

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import fnmatch
-import shutil
 import sys
 from pathlib import Path
 from typing import Any, Optional
@@ -23,11 +21,11 @@ def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: boo
     from .. import run as api_run
 
     if not show_progress:
-        return api_run(sc, out_dir=out_dir, source=source, resume=resume)
+        return api_run(sc, out_dir=out_dir, source=source, resume=resume, keep_finished=out_dir is not None)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("days"), TimeElapsedColumn(), console=console(stderr=True), transient=True) as bar:
         task = bar.add_task(sc.name, total=None)
-        return api_run(sc, out_dir=out_dir, source=source, resume=resume,
+        return api_run(sc, out_dir=out_dir, source=source, resume=resume, keep_finished=out_dir is not None,
                        progress=lambda done, total: bar.update(task, completed=done, total=total))
 
 
@@ -58,23 +56,71 @@ def summary_table(summary: dict[str, Any], title: str) -> Table:
     return t
 
 
-RUN_FILES = {"timeseries.parquet", "events.parquet", "summary.json", "summary.json.tmp", "overview.png",
-             "report.html", "parts", "checkpoint.json", "checkpoint.json.tmp", ".timeseries.parquet.tmp",
-             ".events.parquet.tmp"}
-RUN_FILE_PATTERNS = ("control-move-*.png",)  # written into a run directory by `plot control`
+NO_SPACE_EXIT = 4  # a full disk (or quota): not a bug, not bad input
+
+
+def _check_out(out_dir: Path) -> Path:
+    """``--out`` names a directory a run may create or replace, or one line (exit 2): not
+    ``.``, ``..``, ``/`` or the current directory or one above it, not a symbolic link (nor its
+    ``.partial``), not a file, in a folder that can be written. Returns ``DIR.partial``."""
+    name = out_dir.name
+    if str(out_dir) in ("", ".") or name in ("", ".", ".."):
+        raise ScenarioError(str(out_dir) or "''", None, "--out must name a directory of its own for the run "
+                                                        "(e.g. --out out/my-run), not '.', '..' or '/'")
+    resolved = out_dir.resolve()
+    cwd = Path.cwd().resolve()
+    if resolved == cwd or resolved in cwd.parents:
+        raise ScenarioError(str(out_dir), None, "--out is the current directory or one above it; "
+                                                "name a directory of its own for the run")
+    partial = out_dir.with_name(name + ".partial")
+    for d in (out_dir, partial):
+        if d.is_symlink():
+            raise ScenarioError(str(d), None, "is a symbolic link; give --out the directory itself "
+                                              f"({d.resolve()}) or another name")
+        if d.exists() and not d.is_dir():
+            raise ScenarioError(str(d), None, "--out exists and is not a directory")
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(str(out_dir), None, f"cannot create {out_dir.parent}: {exc.strerror or exc}") from None
+    return partial
 
 
 def _check_replaceable(d: Path) -> None:
-    """A directory a run may overwrite: absent, empty, or holding only a run's own files."""
-    if not d.exists():
-        return
-    if not d.is_dir():
-        raise ScenarioError(str(d), None, "--out exists and is not a directory")
-    foreign = sorted(p.name for p in d.iterdir() if p.name not in RUN_FILES
-                     and not any(fnmatch.fnmatch(p.name, pat) for pat in RUN_FILE_PATTERNS))
-    if foreign:
-        raise ScenarioError(str(d), None, f"--out holds files that are not a raccoonsim run's "
-                                          f"(e.g. {foreign[0]!r}); choose another directory")
+    """A directory a run may replace: absent, empty, or holding only what a run wrote there
+    (its manifest, :mod:`raccoonsim.outputs.rundir`)."""
+    from ..outputs import rundir
+
+    bad = rundir.foreign(d)
+    if bad is not None:
+        raise ScenarioError(str(d), None, f"--out holds files that no raccoonsim run wrote there "
+                                          f"(e.g. {bad!r}); nothing was changed: move them or choose "
+                                          f"another directory")
+
+
+def _no_space(partial: Path) -> int:
+    console(stderr=True).print(f"error: no space left on {partial}/ (the days written so far are kept there; "
+                               f"free some space and continue with --resume)", markup=False)
+    return NO_SPACE_EXIT
+
+
+def _finalise(partial: Path, out_dir: Path) -> None:
+    """Move a finished run (its files checked against the finished checkpoint) from
+    ``DIR.partial`` to ``DIR``, replacing an earlier run's ``DIR`` (only what a run wrote)."""
+    from ..outputs import rundir
+    from ..outputs.writer import RunWriter, check_finished, read_checkpoint
+
+    check_finished(partial, read_checkpoint(partial) or {})
+    bad = rundir.foreign(out_dir)
+    if bad is not None:
+        raise ScenarioError(str(out_dir), None, f"now holds files that no raccoonsim run wrote there (e.g. {bad!r}); "
+                                                f"the finished run is kept in {partial}/: move them and "
+                                                f"run again with --resume")
+    if not rundir.remove(out_dir):
+        raise ScenarioError(str(out_dir), None, f"could not remove the earlier run; the finished run is kept in "
+                                                f"{partial}/ (run again with --resume)")
+    partial.rename(out_dir)
+    (out_dir / RunWriter.CHECKPOINT).unlink(missing_ok=True)
 
 
 @app.command()
@@ -89,46 +135,79 @@ def run(
                                 "checkpoint, with the same scenario, --set and --days."),
 ) -> int:
     """Simulate a scenario; write timeseries.parquet, events.parquet, summary.json and overview.png."""
+    from ..outputs import rundir
+    from ..outputs.writer import read_checkpoint
+
     sc = load_scenario(scenario, set_, days=days)
     out_dir = out if out is not None else Path("out") / scenario.stem
-    partial = out_dir.with_name(out_dir.name + ".partial")
-    for d in (out_dir, partial):  # only ever replace what an earlier run wrote
-        _check_replaceable(d)
-    if resume:
-        from ..outputs.writer import read_checkpoint
+    partial = _check_out(out_dir)
+    with rundir.RunLock(out_dir):  # one run at a time on DIR and DIR.partial
+        _check_replaceable(out_dir)  # only ever replace what an earlier run wrote
+        _check_replaceable(partial)
+        ck = read_checkpoint(partial)
+        if resume:
+            if ck is None:
+                raise ScenarioError(str(partial), None, "--resume: no interrupted run to continue here "
+                                                        "(no checkpoint); run without --resume")
+        elif ck is not None or (partial / "checkpoint.json").exists():
+            what = "a finished run not yet moved to --out" if ck and ck.get("finished") else "an interrupted run"
+            raise ScenarioError(str(partial), None, f"holds {what}: continue it with --resume, or remove "
+                                                    f"{partial} to start again")
+        elif not rundir.remove(partial):
+            raise ScenarioError(str(partial), None, "could not remove an earlier run's files")
+        try:
+            with terminate_as_interrupt():
+                if resume and ck.get("finished"):  # killed after its last day: only the end is left to do
+                    summary = _finished_summary(sc, str(scenario), partial, ck)
+                    field_day = None
+                    if plot:
+                        from ..outputs.report import recreate_first_day_field
 
-        if read_checkpoint(partial) is None:
-            raise ScenarioError(str(partial), None, "--resume: no interrupted run to continue here "
-                                                    "(no checkpoint); run without --resume")
-    elif partial.exists():
-        shutil.rmtree(partial)
-    try:
-        with terminate_as_interrupt():
-            result = _run_one(sc, str(scenario), partial, show_progress=not quiet, resume=resume)
-            if plot:
-                from ..outputs.plots import overview_png
+                        field_day = recreate_first_day_field(summary)[0]
+                else:
+                    if not resume:
+                        rundir.create(partial)
+                    result = _run_one(sc, str(scenario), partial, show_progress=not quiet, resume=resume)
+                    summary, field_day = result.summary, result.bus.first_day
+                if plot:
+                    from ..outputs.plots import overview_png
 
-                overview_png(partial, result.bus.first_day)
-    except KeyboardInterrupt:
-        console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/ "
-                                   f"(continue with --resume)")
-        return 130
-    except Exception as exc:  # a failed run leaves no output; only an interrupted one keeps its days
-        if resume and isinstance(exc, ScenarioError):
-            raise  # the interrupted run's days stay, for another try
-        shutil.rmtree(partial, ignore_errors=True)
-        if isinstance(exc, ScenarioError):
-            raise
-        raise RunFailed(str(scenario), exc) from exc
-    summary = result.summary
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    partial.rename(out_dir)
+                    rundir.claim(partial, "overview.png")
+                    overview_png(partial, field_day)
+                _finalise(partial, out_dir)
+        except KeyboardInterrupt:
+            console(stderr=True).print(f"interrupted: the days simulated so far are in {partial}/ "
+                                       f"(continue with --resume)")
+            return 130
+        except Exception as exc:
+            finished = bool((read_checkpoint(partial) or {}).get("finished"))
+            full = rundir.no_space(exc)
+            if not (resume or finished or full):  # a failed fresh run leaves nothing of its own:
+                rundir.remove(partial)            # only what it wrote is removed
+            if full:
+                return _no_space(partial)
+            if isinstance(exc, ScenarioError):
+                raise  # an interrupted (or finished) run's files stay, for another try
+            raise RunFailed(str(scenario), exc) from exc
     if not quiet:
         console().print(summary_table(summary, f"{sc.name}  ({scenario})"))
     written = "timeseries.parquet, events.parquet, summary.json" + (", overview.png" if plot else "")
     console().print(f"wrote {out_dir}/{written}")
     return 0
+
+
+def _finished_summary(sc: Scenario, source: str, partial: Path, ck: dict[str, Any]) -> dict[str, Any]:
+    """The summary of the finished run in ``partial``, once its checkpoint is that scenario's."""
+    import json
+
+    from ..outputs.writer import check_finished, provenance
+    from ..sim.checkpoint import sha256_of
+
+    if ck.get("scenario_sha256") != sha256_of(provenance(sc.to_dict(), source)["scenario"]):
+        raise ScenarioError(str(partial), None, "cannot resume: it was written by another scenario "
+                                                "(or other --set/--days); run without --resume")
+    check_finished(partial, ck)
+    return json.loads((partial / "summary.json").read_text(encoding="utf-8"))
 
 
 @app.command()

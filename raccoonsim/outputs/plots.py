@@ -175,6 +175,9 @@ def control_png(trace, setpoint_m_s: float, path: Path, title: str) -> Path:
     axes[2, 0].set_xlabel(f"time since the move began [s]  (energy {trace.total_energy_j:.1f} J, "
                           f"{trace.duration_s:.1f} s)")
     axes[2, 1].set_xlabel("time [s]")
+    from .rundir import claim_if_run_dir
+
+    claim_if_run_dir(Path(path))  # written into a run directory: the run's, replaced with it
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)

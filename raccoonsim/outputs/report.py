@@ -389,5 +389,8 @@ def write_report(run_dir: Path, out: Path | None = None, field: bool = True) -> 
     field_day, note = recreate_first_day_field(summary) if field else (None, FieldNote(False, "not requested"))
     page = render_html(ts, events, summary, field_day, note, step_s=step_s)
     path = Path(out) if out is not None else run_dir / "report.html"
+    from .rundir import claim_if_run_dir
+
+    claim_if_run_dir(path)  # written into a run directory: the run's, replaced with it
     path.write_text(page, encoding="utf-8")
     return path

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .._version import __version__
+from ..errors import ScenarioError
+from . import rundir
 from ..power.columns import EVENT_COLUMNS, EVENT_OPTIONAL, TIMESERIES_COLUMNS
 
 
@@ -145,23 +146,34 @@ class RunWriter:
     last day whose parts are complete. :meth:`close` joins the parts into
     ``timeseries.parquet`` and ``events.parquet`` (a row group per day); a finished run then
     drops the parts and the checkpoint, an interrupted one keeps them for ``--resume``.
-    ``resume_day``: continue a run whose days up to and including it are already written.
+    ``resume_day``: continue a run whose days up to and including it are already written
+    (``parts``: their digests, from its checkpoint). Every file is claimed in the directory's
+    manifest (:mod:`raccoonsim.outputs.rundir`) before it is written, and only files the
+    manifest names are ever removed.
     """
 
     PARTS = "parts"
     CHECKPOINT = "checkpoint.json"
 
     def __init__(self, out_dir: Path, tz: str, meta: dict[str, Any], resume_day: int | None = None,
-                 start: Any = None):
+                 start: Any = None, parts: dict[str, str] | None = None, keep_finished: bool = False,
+                 scenario_sha256: str | None = None):
+        self.scenario_sha256 = scenario_sha256  # recorded in the finished checkpoint
         self.start = start  # the run's start (events' times from their t_s)
         self.out_dir = Path(out_dir)
         self.parts = self.out_dir / self.PARTS
+        self.keep_finished = keep_finished  # a finished run's checkpoint stays (its caller moves it into place)
+        rundir.claim(self.out_dir, "timeseries.parquet", "events.parquet", "summary.json", self.CHECKPOINT,
+                     dirs=(self.PARTS,))
         self.parts.mkdir(parents=True, exist_ok=True)
         self.meta = meta
         self.ts_schema = _schema(TIMESERIES_COLUMNS, tz, meta)
         self.ev_schema = _schema(EVENT_COLUMNS, tz, meta)
         self.rows_written = 0
         self.events_written = 0
+        self.last_day = -1
+        # the parts this run owns, with their SHA-256 (a resumed run's: those of its checkpoint)
+        self.part_hashes: dict[str, str] = {}
         # a fresh run also streams the two files as it goes (no join at the end); a resumed one
         # joins its parts, old and new
         self._stream = None
@@ -170,20 +182,29 @@ class RunWriter:
         if resume_day is None:
             self._stream = (pq.ParquetWriter(self.out_dir / ".timeseries.parquet.tmp", self.ts_schema),
                             pq.ParquetWriter(self.out_dir / ".events.parquet.tmp", self.ev_schema))
+        owned = set((rundir.read_manifest(self.out_dir) or {}).get("files", []))
+        recorded = parts or {}
         for f in sorted(self.parts.iterdir()):  # a resumed run keeps the days it had finished
             day = _part_day(f.name)
-            if resume_day is None or day is None or day > resume_day:
+            if f"{self.PARTS}/{f.name}" not in owned or day is None:
+                continue  # not a run's: never touched
+            if resume_day is None or day > resume_day or f.name not in recorded:
                 f.unlink()
-            elif f.name.endswith(".ts.parquet"):
-                self.rows_written += pq.ParquetFile(f).metadata.num_rows
-            elif f.name.endswith(".ev.parquet"):
-                self.events_written += pq.ParquetFile(f).metadata.num_rows
+            else:
+                self.part_hashes[f.name] = recorded[f.name]
+                if f.name.endswith(".ts.parquet"):
+                    self.rows_written += pq.ParquetFile(f).metadata.num_rows
+                    self.last_day = max(self.last_day, day)
+                elif f.name.endswith(".ev.parquet"):
+                    self.events_written += pq.ParquetFile(f).metadata.num_rows
 
     def _write_part(self, table: pa.Table, name: str) -> None:
         # a journal, read once by _join: no provenance in its footer, no compression
+        rundir.claim(self.out_dir, f"{self.PARTS}/{name}")  # before it exists: a killed run's file is its own
         tmp = self.parts / f".{name}.tmp"
         pq.write_table(table.replace_schema_metadata(None), tmp, compression="none", use_dictionary=False,
                        write_statistics=False)
+        self.part_hashes[name] = file_sha256(tmp)
         os.replace(tmp, self.parts / name)
 
     def write_day(self, columns: dict[str, np.ndarray], events: list[dict[str, Any]], day: int = 0) -> None:
@@ -202,10 +223,12 @@ class RunWriter:
             self._stream[0].write_table(table)
         self._write_part(table, f"day-{day:05d}.ts.parquet")  # last: a day is done when its rows are
         self.rows_written += table.num_rows
+        self.last_day = max(self.last_day, day)
 
     def checkpoint(self, day: int, state: dict[str, Any]) -> None:
-        """Record that the days up to ``day`` are written, with the state at that day's end."""
-        write_json_atomic(self.out_dir / self.CHECKPOINT, {"day": day, **state})
+        """Record that the days up to ``day`` are written, with the state at that day's end and
+        the SHA-256 of every part written so far (``parts``: file name -> digest)."""
+        write_json_atomic(self.out_dir / self.CHECKPOINT, {"day": day, **state, "parts": dict(self.part_hashes)})
 
     def write_events(self, events: list[dict[str, Any]]) -> None:
         """Events after the last day's rows (e.g. a fault applied at the run's end)."""
@@ -216,23 +239,42 @@ class RunWriter:
                 self._stream[1].write_table(ev)
             self.events_written += ev.num_rows
 
-    def _join(self, suffix: str, schema: pa.Schema, name: str) -> None:
-        files = sorted(f for f in self.parts.iterdir() if f.name.endswith(suffix) and not f.name.startswith("."))
+    def _join(self, suffix: str, schema: pa.Schema, name: str) -> int:
+        """Join this run's recorded parts (each checked against its digest) into ``name``."""
+        files = sorted(n for n in self.part_hashes if n.endswith(suffix))
         tmp = self.out_dir / f".{name}.tmp"
+        rows = 0
         with pq.ParquetWriter(tmp, schema) as w:
-            for f in files:
-                w.write_table(pq.read_table(f).replace_schema_metadata(schema.metadata).cast(schema))
+            for n in files:
+                f = self.parts / n
+                if not f.is_file() or file_sha256(f) != self.part_hashes[n]:
+                    raise PartsError(self.out_dir, n, "is missing" if not f.is_file() else
+                                     "is not what the run wrote (changed or truncated)")
+                table = pq.read_table(f).replace_schema_metadata(schema.metadata).cast(schema)
+                rows += table.num_rows
+                w.write_table(table)
         os.replace(tmp, self.out_dir / name)
+        return rows
 
     def close(self, summary: dict[str, Any] | None) -> None:
         """Join the parts into the two Parquet files and write ``summary.json`` (a completed
-        run's must be all finite; it also drops the parts and the checkpoint)."""
+        run's must be all finite). A completed run then records its finished state in the
+        checkpoint (``finished``, with the three files' SHA-256) and drops the parts; the
+        checkpoint too, unless ``keep_finished`` (its caller moves the directory into place,
+        then removes it)."""
         if self._stream is not None:
             for w, name in zip(self._stream, ("timeseries.parquet", "events.parquet")):
                 w.close()
                 os.replace(self.out_dir / f".{name}.tmp", self.out_dir / name)
         else:
-            self._join(".ts.parquet", self.ts_schema, "timeseries.parquet")
+            ts_days = [n for n in self.part_hashes if n.endswith(".ts.parquet")]
+            for day in range(self.last_day + 1):  # every day up to the last written has its rows
+                if f"day-{day:05d}.ts.parquet" not in self.part_hashes:
+                    raise PartsError(self.out_dir, f"day-{day:05d}.ts.parquet", "is missing")
+            rows = self._join(".ts.parquet", self.ts_schema, "timeseries.parquet")
+            if rows != self.rows_written or len(ts_days) != self.last_day + 1:
+                raise PartsError(self.out_dir, min(ts_days) if ts_days else "day-00000.ts.parquet",
+                                 f"join: {rows} rows, the parts held {self.rows_written}")
             self._join(".ev.parquet", self.ev_schema, "events.parquet")
         complete = summary is not None and summary.get("complete", True)
         if summary is not None:
@@ -242,8 +284,78 @@ class RunWriter:
                 summary = _nulls_for_non_finite(summary)
             write_json_atomic(self.out_dir / "summary.json", {**summary, "provenance": self.meta})
         if complete:
-            shutil.rmtree(self.parts, ignore_errors=True)
-            (self.out_dir / self.CHECKPOINT).unlink(missing_ok=True)
+            ck = self.out_dir / self.CHECKPOINT
+            write_json_atomic(ck, {"finished": True, "day": self.last_day,
+                                   "scenario_sha256": self.scenario_sha256,
+                                   "files": {n: file_sha256(self.out_dir / n) for n in FINISHED_FILES}})
+            gone = [f"{self.PARTS}/{n}" for n in self.part_hashes]
+            for n in self.part_hashes:
+                (self.parts / n).unlink(missing_ok=True)
+            try:
+                self.parts.rmdir()  # only if nothing else (a user's file) is in it
+            except OSError:
+                pass
+            rundir.release(self.out_dir, gone, [] if self.parts.exists() else [self.PARTS])
+            if not self.keep_finished:
+                ck.unlink(missing_ok=True)
+
+
+FINISHED_FILES = ("timeseries.parquet", "events.parquet", "summary.json")
+
+
+class PartsError(ScenarioError):
+    """A part file of an interrupted run is missing, or not what the run wrote."""
+
+    def __init__(self, out_dir: Path, name: str, what: str):
+        day = _part_day(name)
+        super().__init__(str(out_dir), None, f"day {day} of the interrupted run ({RunWriter.PARTS}/{name}) {what}; "
+                                             f"it is kept as it is (remove it to start the run again)")
+        self.day = day
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 (hex) of a file's bytes."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def check_parts(out_dir: Path, ck: dict[str, Any]) -> None:
+    """An interrupted run's parts cover every day up to its checkpoint's and each is the file
+    its digest records, or :class:`PartsError` naming the first bad day."""
+    out_dir = Path(out_dir)
+    parts = ck.get("parts")
+    day = ck.get("day")
+    if not isinstance(parts, dict) or not isinstance(day, int) or isinstance(day, bool) or day < 0:
+        raise ScenarioError(str(out_dir), None, "cannot resume: its checkpoint records no day or no digests of "
+                                                "its parts (another version of raccoonsim?); it is kept as it is")
+    for d in range(day + 1):
+        names = [f"day-{d:05d}.ev.parquet", f"day-{d:05d}.ts.parquet"]
+        if names[1] not in parts:
+            raise PartsError(out_dir, names[1], "is not among the parts its checkpoint records")
+        for n in names:
+            if n not in parts:
+                continue  # a day without events has no events part
+            f = out_dir / RunWriter.PARTS / n
+            if not f.is_file():
+                raise PartsError(out_dir, n, "is missing")
+            if file_sha256(f) != parts[n]:
+                raise PartsError(out_dir, n, "is not what the run wrote (changed or truncated)")
+
+
+def check_finished(out_dir: Path, ck: dict[str, Any]) -> None:
+    """A finished run's files are those its checkpoint records, or :class:`ScenarioError`."""
+    files = ck.get("files") or {}
+    for n in FINISHED_FILES:
+        f = Path(out_dir) / n
+        if n not in files or not f.is_file() or file_sha256(f) != files[n]:
+            what = "is missing" if not f.is_file() else "is not what the run wrote (changed or truncated)"
+            raise ScenarioError(str(out_dir), None, f"the finished run's {n} {what}; it is kept as it is "
+                                                    f"(remove it to run again)")
 
 
 def read_checkpoint(out_dir: Path) -> dict[str, Any] | None:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ScenarioError
-from ..outputs.writer import read_checkpoint
+from ..outputs.writer import check_parts, read_checkpoint
 from ..power.bus import PowerBus
 
 
@@ -57,7 +57,8 @@ def state_digest(bus: PowerBus, events: list) -> str:
 
 def resume_point(out_dir: Path | None, scenario_sha: str) -> dict[str, Any]:
     """The checkpoint of the interrupted run in ``out_dir`` that a run of ``scenario_sha`` may
-    continue, or :class:`ScenarioError` (no checkpoint, or another scenario's).
+    continue, or :class:`ScenarioError` (no checkpoint, another scenario's, a finished run's,
+    or parts that do not cover its days or do not match their digests).
 
     Returns
     -------
@@ -70,6 +71,9 @@ def resume_point(out_dir: Path | None, scenario_sha: str) -> dict[str, Any]:
     if ck.get("scenario_sha256") != scenario_sha:
         raise ScenarioError(str(out_dir), None, "cannot resume: it was written by another scenario "
                                                 "(or other --set/--days); run without --resume")
+    if ck.get("finished"):
+        raise ScenarioError(str(out_dir), None, "nothing to resume: the run is finished")
+    check_parts(out_dir, ck)
     return ck
 
 

@@ -87,7 +87,7 @@ class Engine:
         self._motion_proc = None
 
     def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None,
-            resume: bool = False) -> RunResult:
+            resume: bool = False, keep_finished: bool = False) -> RunResult:
         """Run the scenario; with ``out_dir``, write its outputs there, a checkpoint at each day's end.
 
         Parameters
@@ -101,7 +101,11 @@ class Engine:
             simulated again without writing (the run is deterministic: the same scenario and
             seed give the same rows), the state at its last checkpoint is checked against the
             one recorded (:mod:`raccoonsim.sim.checkpoint`), then the run goes on writing from
-            the next day.
+            the next day. The parts it had written are checked first: they must cover every day
+            up to its checkpoint and match their digests (:func:`raccoonsim.outputs.writer.check_parts`).
+        keep_finished : bool
+            Keep the finished run's checkpoint in ``out_dir`` (the CLI moves ``out_dir`` into
+            place, then removes it).
 
         Returns
         -------
@@ -113,7 +117,9 @@ class Engine:
         scenario_sha = checkpoint.sha256_of(meta["scenario"])
         resumed = checkpoint.resume_point(out_dir, scenario_sha) if resume else None
         writer = (RunWriter(out_dir, scenario.site.timezone, meta,
-                            resume_day=resumed["day"] if resumed else None, start=self.field.start)
+                            resume_day=resumed["day"] if resumed else None, start=self.field.start,
+                            parts=resumed["parts"] if resumed else None, keep_finished=keep_finished,
+                            scenario_sha256=scenario_sha)
                   if out_dir is not None else None)
         n_days = self.field.n_days()
 

@@ -77,7 +77,8 @@ def test_resumed_outputs_equal_an_uninterrupted_run(killed_and_resumed):
         if key not in ("wall_s", "provenance"):
             assert sa[key] == sb[key], key
     assert not (out / "parts").exists() and not (out / "checkpoint.json").exists()
-    assert sorted(p.name for p in out.iterdir()) == ["events.parquet", "summary.json", "timeseries.parquet"]
+    assert sorted(p.name for p in out.iterdir()) == [".raccoonsim-run.json", "events.parquet", "summary.json",
+                                                     "timeseries.parquet"]  # the run's manifest, and its files
     assert len(pd.read_parquet(out / "timeseries.parquet")) == int(DAYS) * 1440
 
 
@@ -112,10 +113,17 @@ def test_resume_detects_a_replay_that_does_not_match(tmp_path, capsys):
 
     partial = tmp_path / "o.partial"
     sc = load_scenario(DEFAULT, days=3)
-    run(sc, out_dir=partial)
-    sha = sha256_of(provenance(sc.to_dict(), DEFAULT)["scenario"])
-    (partial / "parts").mkdir()
-    (partial / "checkpoint.json").write_text(json.dumps({"day": 1, "scenario_sha256": sha, "state_sha256": "0" * 64}))
+
+    def stop(done, total):  # an interrupted run: stopped after its second day
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run(sc, out_dir=partial, progress=stop)
+    ck = json.loads((partial / "checkpoint.json").read_text())
+    assert ck["day"] == 1 and ck["scenario_sha256"] == sha256_of(provenance(sc.to_dict(), DEFAULT)["scenario"])
+    ck["state_sha256"] = "0" * 64
+    (partial / "checkpoint.json").write_text(json.dumps(ck))
     assert main(["run", DEFAULT, "--days", "3", "-q", "--no-plot", "--resume", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert "does not reproduce" in err and len(err.splitlines()) == 1
