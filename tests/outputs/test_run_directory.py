@@ -304,3 +304,24 @@ def test_a_full_disk_is_one_line_exit_4_and_keeps_what_was_written(style, tmp_pa
     assert len(pd.read_parquet(partial / "parts" / "day-00001.ts.parquet")) == 1440
     assert main([*RUN, "--days", "4", "--out", str(out), "--resume"]) == 0
     assert _rows(out) == 4 * 1440
+
+
+# ---- the manifest itself ---------------------------------------------------------------------
+def test_remove_deletes_exactly_what_the_manifest_names(tmp_path):
+    from raccoonsim.outputs import rundir
+
+    d = tmp_path / "run"
+    rundir.claim(d, "summary.json", "parts/day-00000.ts.parquet", dirs=("parts",))
+    (d / "parts").mkdir()
+    for name in ("summary.json", "summary.json.tmp", "parts/day-00000.ts.parquet", "parts/.day-00000.ts.parquet.tmp"):
+        (d / name).write_text("run")
+    assert rundir.foreign(d) is None
+    (d / "parts" / "mine.txt").write_text("mine")
+    assert rundir.foreign(d) == "parts/mine.txt"
+    assert rundir.remove(d) is False  # what is not the run's keeps its folders
+    assert sorted(str(p.relative_to(d)) for p in d.rglob("*")) == [rundir.MANIFEST, "parts", "parts/mine.txt"]
+    manifest = tmp_path / "plain"
+    manifest.mkdir()
+    (manifest / "summary.json").write_text("mine")  # no manifest: nothing in it is a run's
+    assert rundir.foreign(manifest) == "summary.json" and rundir.remove(manifest) is False
+    assert (manifest / "summary.json").read_text() == "mine"
