@@ -1,13 +1,16 @@
 """raccoonsim: energy autonomy of solar-powered wire-traversing robots under tree canopies.
 
-Public API::
+Public API (docs/api.md)::
+
+    result = raccoonsim.run("scenarios/crystal-cove-28d.yaml", days=2, overrides={"battery.capacity_ah": 3})
+    result.summary["energy_positive"]          # the summary, a dict
+    result.timeseries, result.events           # DataFrames indexed by tz-aware time (nothing written)
+    result.field                               # the power field, an xarray.DataArray (time x position_m)
+    raccoonsim.run(sc, out="out/cc")           # also writes the Parquet files and summary.json
 
     sc = raccoonsim.load_scenario("scenarios/crystal-cove-28d.yaml", overrides=["policy.kind=stationary"])
-    result = raccoonsim.run(sc, out_dir="out/cc")
-    result.summary["energy_positive"]
-
-    plan = raccoonsim.load_sweep("sweep.yaml")            # every run validated, none started
-    raccoonsim.run_sweep(plan, "out/sweep").summary       # on Dask; a DataFrame, a row per run
+    raccoonsim.compare(sc, ["paper_sts", "oracle"])            # a DataFrame, a row per policy
+    raccoonsim.sweep("sweep.yaml", "out/sweep").summary        # on Dask; a DataFrame, a row per run
     raccoonsim.size("scenarios/crystal-cove-28d.yaml", "battery.capacity_ah", 0.5, 4).value
 """
 
@@ -15,10 +18,14 @@ from ._version import __version__
 from .errors import ScenarioError
 from .config.loading import load_scenario
 from .schema.scenario import Scenario
-from .batch.sizing import size
-from .batch.sweep import run_sweep
+from .batch.compare import compare
+from .batch.sizing import SizeResult, size
+from .batch.sweep import SweepResult, run_sweep
 from .config.sweepfile import load_sweep
-from .sim.run import run
+from .sim.run import RunResult, run
 
+#: ``run_sweep`` under the name of its command
+sweep = run_sweep
 
-__all__ = ["__version__", "ScenarioError", "Scenario", "load_scenario", "load_sweep", "run", "run_sweep", "size"]
+__all__ = ["__version__", "ScenarioError", "Scenario", "RunResult", "SizeResult", "SweepResult", "compare",
+           "load_scenario", "load_sweep", "run", "run_sweep", "size", "sweep"]

@@ -32,7 +32,7 @@ def run_task(scenario: dict[str, Any], source: str | None, timeseries: bool) -> 
                 out["timeseries"] = (Path(tmp) / "timeseries.parquet").read_bytes()
                 out["events"] = (Path(tmp) / "events.parquet").read_bytes()
         else:
-            res = run(sc, source=source)
+            res = run(sc, source=source, tables=False)
         out["summary"] = res.summary
     except Exception as exc:  # noqa: BLE001 - the run failed: its row says why, the sweep goes on
         out["error"] = " ".join(f"{type(exc).__name__}: {exc}".split())

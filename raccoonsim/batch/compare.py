@@ -42,17 +42,41 @@ def net_wh(summary: dict) -> float:
     return float(summary["harvested_wh"] + summary["curtailed_wh"] - summary["motor_wh"] - summary["logic_wh"])
 
 
-def compare(sc: Scenario, policies: list[str], source: str | None = None,
-            on_done: Callable[[str, dict], None] | None = None) -> pd.DataFrame:
-    """Run ``sc`` once per policy kind; one row per policy, in the order given."""
-    from ..sim.run import run
-    from ..config.loading import scenario_from_dict
+#: The policies compared when none are named (the CLI's default).
+DEFAULT_POLICIES = ("paper_sts", "stationary", "periodic_sweep", "oracle")
 
+
+def compare(sc: Scenario | str | Path | dict, policies: list[str] | tuple[str, ...] | None = None,
+            source: str | None = None, on_done: Callable[[str, dict], None] | None = None, *,
+            days: float | None = None, overrides: list[str] | dict | None = None) -> pd.DataFrame:
+    """Run the scenario once per policy kind; a DataFrame of one row per policy, in the order given.
+
+    Parameters
+    ----------
+    sc : Scenario, str, Path or dict
+        The scenario (validated, a file, or its sections as a mapping).
+    policies : sequence of str, optional
+        Policy kinds (default :data:`DEFAULT_POLICIES`; ``"oracle"`` among them gives ``oracle_fraction``).
+    source : str, optional
+        The scenario's file, for the provenance (default: the path given, if any).
+    on_done : callable, optional
+        ``on_done(kind, summary)`` after each policy's run.
+    days, overrides
+        As :func:`raccoonsim.load_scenario`'s ``days`` and ``overrides``.
+    """
+    from ..sim.run import run
+    from ..config.loading import load_scenario, scenario_from_dict
+
+    if not isinstance(sc, Scenario) or days is not None or overrides:
+        if source is None and isinstance(sc, (str, Path)):
+            source = str(sc)
+        sc = load_scenario(sc, overrides or (), days=days)
+    policies = list(DEFAULT_POLICIES if policies is None else policies)
     rows = []
     for kind in policies:
         data = sc.to_dict()
         data["policy"]["kind"] = kind
-        s = run(scenario_from_dict(data, source=source), source=source).summary
+        s = run(scenario_from_dict(data, source=source or "<scenario>"), source=source, tables=False).summary
         rows.append({"policy": kind, "harvested_wh": s["harvested_wh"], "motor_wh": s["motor_wh"],
                      "net_wh": net_wh(s), "oracle_fraction": np.nan, "distance_m": s["distance_m"],
                      "min_soc": s["min_soc"], "energy_positive": bool(s["energy_positive"]),

@@ -89,6 +89,14 @@ class SizeResult:
     monotone: bool = True
     history: list[tuple[float, bool, float]] = field(default_factory=list)  # (value, passed, min_soc)
 
+    @property
+    def probes(self):
+        """Every value run, as a DataFrame sorted by value: ``value``, ``passed``, ``min_soc``."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.history, columns=["value", "passed", "min_soc"])
+        return df.sort_values("value", ignore_index=True)
+
 
 def parse_range(text: str, integer: bool) -> tuple[float, float]:
     """``"1,20"`` -> ``(1.0, 20.0)`` (ints for an integer key); errors name ``--range``."""
@@ -108,15 +116,15 @@ def parse_range(text: str, integer: bool) -> tuple[float, float]:
     return lo, hi
 
 
-def size(scenario: str | Path, key: str, lo: float, hi: float, min_soc: float | None = None,
+def size(scenario: str | Path | dict[str, Any], key: str, lo: float, hi: float, min_soc: float | None = None,
          tol: float | None = None, days: float | None = None, overrides: list[str] | tuple[str, ...] = (),
          client: Any = None, scheduler: str | None = None, workers: int | None = None) -> SizeResult:
     """The smallest ``key`` in ``[lo, hi]`` for which ``scenario`` passes (see the module doc).
 
     Parameters
     ----------
-    scenario : str or path
-        The scenario file.
+    scenario : str, path or dict
+        The scenario file (or its sections as a mapping, or a ``Scenario``).
     key : str
         The numeric scenario key sized, e.g. ``battery.capacity_ah``.
     lo, hi : float
@@ -137,7 +145,8 @@ def size(scenario: str | Path, key: str, lo: float, hi: float, min_soc: float | 
     Returns
     -------
     SizeResult
-        The value found, its run's summary, the failing value below it and how the search went.
+        The value found, its run's summary, the failing value below it and how the search went
+        (``probes``: every value run, a DataFrame).
     """
     kind = key_type(key)
     if kind is None:
@@ -151,6 +160,8 @@ def size(scenario: str | Path, key: str, lo: float, hi: float, min_soc: float | 
     if not tol > 0:
         raise ScenarioError("--tol", key, f"must be positive (got {tol:g})")
     sc = load_scenario(scenario, overrides, days=days)  # paths resolved, overrides applied and validated
+    if not isinstance(scenario, (str, Path)):  # a mapping or a Scenario: named, not printed, in errors
+        scenario = "<scenario>"
 
     def resolved(value: float) -> dict[str, Any]:
         data = sc.to_dict()

@@ -276,16 +276,19 @@ def check_input_files(sc: Scenario, source: str) -> None:
         raise ScenarioError(source, exc.key, f"{exc.message} ({exc.source})") from None
 
 
-def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
+def load_scenario(path: str | Path | dict[str, Any] | Scenario,
+                  overrides: list[str] | tuple[str, ...] | dict[str, Any] | str = (),
                   days: float | None = None) -> Scenario:
     """Read, override, validate.
 
     Parameters
     ----------
-    path : str or Path
-        The scenario's YAML file.
-    overrides : sequence of str
-        ``--set dotted.key=value`` overrides, applied in order.
+    path : str, Path, dict or Scenario
+        The scenario's YAML file; or its sections as a mapping (as YAML would give them: relative
+        file paths resolve against the working directory), or a ``Scenario`` to derive from.
+    overrides : sequence of str, or dict
+        ``--set dotted.key=value`` overrides, applied in order; or a mapping
+        ``{"dotted.key": value}`` (values already parsed, validated like the file's).
     days : float, optional
         The CLI's ``--days`` shortcut for ``simulation.duration_days`` [d].
 
@@ -298,12 +301,21 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
     ScenarioError
         One line naming the file (or the flag a bad value came from) and the dotted key.
     """
-    data = copy.deepcopy(read_yaml(path))
+    if isinstance(path, Scenario):
+        path = path.to_dict()
+    if isinstance(path, dict):
+        data, source, base = copy.deepcopy(path), "<scenario dict>", Path.cwd()
+    else:
+        data, source, base = copy.deepcopy(read_yaml(path)), str(path), Path(path).resolve().parent
+    path = source
     for key in PATH_KEYS:
-        resolve_path(data, key, Path(path).resolve().parent)
+        resolve_path(data, key, base)
     set_keys: list[tuple[str, str]] = []
-    for text in overrides:
-        key, value = parse_override(text)
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    pairs = (list(overrides.items()) if isinstance(overrides, dict)
+             else (parse_override(text) for text in overrides))  # each parsed as it is applied
+    for key, value in pairs:
         apply_override(data, key, value)
         if key in PATH_KEYS:
             resolve_path(data, key, Path.cwd())

@@ -87,7 +87,7 @@ class Engine:
         self._motion_proc = None
 
     def run(self, out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None,
-            resume: bool = False) -> RunResult:
+            resume: bool = False, on_day: Callable[[int, dict, list], None] | None = None) -> RunResult:
         """Run the scenario; with ``out_dir``, write its outputs there, a checkpoint at each day's end.
 
         Parameters
@@ -96,6 +96,10 @@ class Engine:
             Where to write the outputs (none: nothing is written).
         progress : callable, optional
             ``progress(days_done, days_total)`` at each simulated day's end.
+        on_day : callable, optional
+            ``on_day(day, columns, events)`` with each simulated day's time-series columns and
+            events, as the writer gets them (e.g. to keep them in memory); events after the last
+            day's rows stay in the returned bus's ``events`` when no ``out_dir`` takes them.
         resume : bool
             ``out_dir`` holds an interrupted run of the same scenario: the days it finished are
             simulated again without writing (the run is deterministic: the same scenario and
@@ -117,7 +121,9 @@ class Engine:
                   if out_dir is not None else None)
         n_days = self.field.n_days()
 
-        def on_day(day: int, cols: dict, events: list) -> None:
+        def day_done(day: int, cols: dict, events: list) -> None:
+            if on_day is not None:
+                on_day(day, cols, events)
             if writer is not None:
                 state = {"scenario_sha256": scenario_sha, "state_sha256": checkpoint.state_digest(bus, events)}
                 if resumed is not None and day <= resumed["day"]:  # replaying what the interrupted run wrote
@@ -129,7 +135,7 @@ class Engine:
             if progress is not None:
                 progress(day + 1, n_days)
 
-        bus = PowerBus(scenario, self.field, on_day, np.random.default_rng(self.seeds["sensors"]), self.wire,
+        bus = PowerBus(scenario, self.field, day_done, np.random.default_rng(self.seeds["sensors"]), self.wire,
                        faults=self.faults)
         env = simpy.Environment()
         self._controller_proc = env.process(self._controller(env, bus))
