@@ -104,8 +104,14 @@ def report(
 ) -> int:
     """Write a self-contained HTML report of a finished run: SOC and voltage, energy per day, position
     over the power field, the STS searches' convergence, the summary."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     from ..outputs.report import write_report
 
-    path = write_report(run_dir, out)
+    with Progress(TextColumn("[bold]report[/] {task.description}"), BarColumn(), TimeElapsedColumn(),
+                  console=console(stderr=True), transient=True) as bar:
+        task = bar.add_task("", total=None)
+        path = write_report(run_dir, out, progress=lambda done, total, what: bar.update(
+            task, completed=done, total=total, description=what))
     console().print(f"wrote {path}", markup=False)
     return 0
