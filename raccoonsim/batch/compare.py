@@ -103,10 +103,9 @@ def write_parquet(df: pd.DataFrame, path: Path, meta: dict) -> None:
 
 
 def comparison_png(df: pd.DataFrame, path: Path, title: str) -> Path:
-    import matplotlib
+    from ..outputs.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
     x = np.arange(len(df))

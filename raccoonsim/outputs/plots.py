@@ -18,6 +18,26 @@ import pandas as pd
 from ..environment.field import DayField
 
 
+def pyplot():
+    """``matplotlib.pyplot``, on the Agg backend unless one is already chosen.
+
+    Agg (files only, no display) is set only when pyplot is not imported yet and ``MPLBACKEND``
+    is unset: in Jupyter (whose kernel sets ``MPLBACKEND``) or after the user's own
+    ``import matplotlib.pyplot``, switching would close the user's open figures and stop the
+    notebook from showing any more of them. The figures drawn here are always closed after
+    saving, so they never show up in a notebook themselves."""
+    import os
+    import sys
+
+    import matplotlib
+
+    if "matplotlib.pyplot" not in sys.modules and not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def draw_field_track(fig, ax, field_day: DayField, ts: pd.DataFrame) -> np.ndarray:
     """The day's power field as a log-scaled heatmap with the robot's track over it, on ``ax``;
     returns the local hours of the day's steps (for the caller's axis limits)."""
@@ -34,10 +54,7 @@ def draw_field_track(fig, ax, field_day: DayField, ts: pd.DataFrame) -> np.ndarr
 
 
 def overview_png(out_dir: Path, field_day: DayField | None, path: Path | None = None) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     path = path or out_dir / "overview.png"
@@ -90,10 +107,7 @@ def field_png(field_day: DayField, path: Path, title: str, start_m: float | None
     the installation point ``start_m``: the gap between the first and the others is what a
     robot that moves can win.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.colors import LogNorm
 
     hours = (field_day.times - field_day.times[0].normalize()).total_seconds().to_numpy() / 3600.0
@@ -151,10 +165,7 @@ def control_png(trace, setpoint_m_s: float, path: Path, title: str) -> Path:
     Like the paper's control-signal figure (duty cycle in % as the robot travels); ``trace``
     is a :class:`raccoonsim.hardware.motor.MoveTrace`.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     t = trace.t_s
     fig, axes = plt.subplots(3, 2, figsize=(12, 8), constrained_layout=True, sharex="col",

@@ -257,12 +257,9 @@ def _fmt(v: Any) -> str:
 
 
 def _plt():
-    import matplotlib
+    from .plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def soc_voltage_figure(ts: pd.DataFrame):
