@@ -12,6 +12,7 @@ Public API (docs/api.md)::
     raccoonsim.compare(sc, ["paper_sts", "oracle"])            # a DataFrame, a row per policy
     raccoonsim.sweep("sweep.yaml", "out/sweep").summary        # on Dask; a DataFrame, a row per run
     raccoonsim.size("scenarios/crystal-cove-28d.yaml", "battery.capacity_ah", 0.5, 4).value
+    raccoonsim.report("out/cc")                                # out/cc/report.html
 """
 
 from ._version import __version__
@@ -23,9 +24,10 @@ from .batch.sizing import SizeResult, size
 from .batch.sweep import SweepResult, run_sweep
 from .config.sweepfile import load_sweep
 from .sim.run import RunResult, run
+from .outputs.report import write_report as report
 
 #: ``run_sweep`` under the name of its command
 sweep = run_sweep
 
 __all__ = ["__version__", "ScenarioError", "Scenario", "RunResult", "SizeResult", "SweepResult", "compare",
-           "load_scenario", "load_sweep", "run", "run_sweep", "size", "sweep"]
+           "load_scenario", "load_sweep", "report", "run", "run_sweep", "size", "sweep"]
