@@ -21,11 +21,12 @@ def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: boo
     from .. import run as api_run
 
     if not show_progress:
-        return api_run(sc, out_dir=out_dir, source=source, resume=resume, keep_finished=out_dir is not None)
+        return api_run(sc, out_dir=out_dir, source=source, resume=resume, keep_finished=out_dir is not None,
+                       tables=False)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("days"), TimeElapsedColumn(), console=console(stderr=True), transient=True) as bar:
         task = bar.add_task(sc.name, total=None)
-        return api_run(sc, out_dir=out_dir, source=source, resume=resume, keep_finished=out_dir is not None,
+        return api_run(sc, out_dir=out_dir, source=source, resume=resume, keep_finished=out_dir is not None, tables=False,
                        progress=lambda done, total: bar.update(task, completed=done, total=total))
 
 
