@@ -155,8 +155,10 @@ def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
         if sc.wire.anchor_a_xy_m is None:
             bad.append(("wire.anchor_a_xy_m", "canopy.source is file: place the wire on the raster with "
                                               "wire.anchor_a_xy_m and wire.anchor_b_xy_m"))
-    if {"leaf_area_index", "leaf_area_density_m2_m3"} <= sc.canopy.model_fields_set \
-            and sc.canopy.leaf_area_index is not None:
+    # leaf_area_index replaces the LAD, which stays at its default (the resolved scenario, as dumped
+    # into summary.json, states it): only a LAD chosen beside it contradicts it
+    lad_default = type(sc.canopy).model_fields["leaf_area_density_m2_m3"].default
+    if sc.canopy.leaf_area_index is not None and sc.canopy.leaf_area_density_m2_m3 != lad_default:
         bad.append(("canopy.leaf_area_index", "give canopy.leaf_area_index or canopy.leaf_area_density_m2_m3, "
                                               "not both"))
     if sc.simulation.position_step_m > sc.wire.length_m:

@@ -161,7 +161,8 @@ class Canopy(Section):
                                             "fraction either side of `leaf_area_density_m2_m3`.", ge=0, lt=1)
     leaf_area_index: float | None = param(None, "m2/m2", "-",
                                           "If given, sets the LAD so that the raster's leaf area per ground area "
-                                          "is this (leaf-on); replaces `leaf_area_density_m2_m3`.", ge=0, le=20)
+                                          "is this (leaf-on); replaces `leaf_area_density_m2_m3` (leave that at its "
+                                          "default).", ge=0, le=20)
     extinction_coefficient: float = param(0.5, "-", "Campbell & Norman (1998): spherical leaf angle distribution, G = 0.5",
                                           "Leaf projection (G) function in Beer-Lambert attenuation "
                                           "T = exp(-G * LAD * path length).", ge=0, le=5)
