@@ -35,6 +35,11 @@ def scenario_docs_markdown() -> str:
         return ", ".join(parts) or "-"
 
     def default(info: Any) -> str:
+        if info.is_required():  # a fault's `kind`: it has no default, it names the entry
+            return "required"
+        if info.default_factory is not None:
+            v = info.default_factory()
+            return "`[]`" if v == [] else f"`{v}`"
         v = info.default
         if isinstance(v, float):
             return f"`{v:.6g}`"
@@ -59,7 +64,10 @@ def scenario_docs_markdown() -> str:
                              f"(section below) | - | - | - | - |")
                 continue
             extra = info.json_schema_extra or {}
-            lines.append(f"| `{prefix}.{key}` | {info.description} | {extra.get('unit', '-')} | "
+            meaning = info.description
+            if meaning is None and key == "kind" and get_origin(info.annotation) is Literal:
+                meaning = f"Which fault this entry is: `{get_args(info.annotation)[0]}`."
+            lines.append(f"| `{prefix}.{key}` | {meaning or '-'} | {extra.get('unit', '-')} | "
                          f"{default(info)} | {rng(info)} | {extra.get('source', '-')} |")
         for name, inner in nested:
             section(name, inner)
