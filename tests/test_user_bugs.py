@@ -29,3 +29,28 @@ def test_the_resolved_scenario_in_summary_json_validates_as_yaml(tmp_path, capsy
     back = tmp_path / "back.yaml"
     back.write_text(yaml.safe_dump(resolved))
     assert main(["validate", str(back)]) == 0
+
+
+# ---- a CSV weather file in another spelling ----------------------------------------------------
+def _weather_case(tmp_path: Path, header: list[str], sep: str) -> Path:
+    labels = pd.date_range("2025-05-30 01:00", "2025-06-04 00:00", freq="h")
+    ghi = [max(0.0, 800.0 * (1 - abs(t.hour - 12) / 7)) for t in labels]
+    rows = [sep.join(header)] + [sep.join([t.strftime("%Y-%m-%d %H:%M"), f"{g:.1f}"]) for t, g in zip(labels, ghi)]
+    (tmp_path / "w.csv").write_text("\n".join(rows) + "\n")
+    yml = tmp_path / "s.yaml"
+    yml.write_text("site: {latitude_deg: 36.1, longitude_deg: -79.95, altitude_m: 273, timezone: Etc/GMT+5}\n"
+                   "simulation: {start: '2025-06-01', step_s: 600, duration_days: 1}\ncanopy: {source: none}\n"
+                   "weather: {model: file, path: w.csv, csv_timezone: Etc/GMT+5}\n")
+    return yml
+
+
+@pytest.mark.parametrize("header,sep", [(["timestamp", "GHI"], ","), (["Time", "ghi"], ";"),
+                                        (["DateTime", "Ghi"], "\t")])
+def test_a_weather_csv_in_common_spellings_is_read(tmp_path, capsys, header, sep):
+    assert main(["validate", str(_weather_case(tmp_path, header, sep))]) == 0, capsys.readouterr().err
+
+
+def test_a_weather_csv_without_ghi_names_the_columns_it_has(tmp_path, capsys):
+    assert main(["validate", str(_weather_case(tmp_path, ["when", "irradiance"], ","))]) == 2
+    err = capsys.readouterr().err
+    assert "found: when, irradiance" in err and "'time'" in err

@@ -34,6 +34,32 @@ from ..schema.scenario import Scenario
 
 #: the columns of a CSV weather file (``time`` and ``ghi`` required)
 CSV_COLUMNS = ("time", "ghi", "dni", "dhi", "temp_air", "wind_speed")
+#: other spellings of the CSV columns (after lower case, spaces and dashes as underscores)
+CSV_ALIASES = {
+    "timestamp": "time", "datetime": "time", "date_time": "time", "time_stamp": "time",
+    "global_horizontal": "ghi", "ghi_w_m2": "ghi", "global_horizontal_irradiance": "ghi",
+    "dni_w_m2": "dni", "direct_normal": "dni", "direct_normal_irradiance": "dni",
+    "dhi_w_m2": "dhi", "diffuse_horizontal": "dhi", "diffuse_horizontal_irradiance": "dhi",
+    "temperature": "temp_air", "temp": "temp_air", "air_temperature": "temp_air", "t_air": "temp_air",
+    "wind": "wind_speed", "windspeed": "wind_speed", "ws": "wind_speed",
+}
+
+
+def _normal_name(column: str) -> str:
+    """A CSV header as compared: lower case, spaces and dashes as underscores."""
+    return "_".join(column.strip().lower().replace("-", " ").split())
+
+
+def _csv_separator(path: str | Path) -> str:
+    """``;`` or a tab when the header holds that and no comma, else ``,``."""
+    with open(path, encoding="utf-8", errors="replace") as f:
+        header = next((line for line in f if line.strip()), "")
+    for sep in (";", "\t"):
+        if sep in header and "," not in header:
+            return sep
+    return ","
+
+
 #: the columns every reader returns, in pvlib's names: [W/m2] x 3, [degC], [m/s]
 WEATHER_COLUMNS = ("ghi", "dni", "dhi", "temp_air", "wind_speed")
 #: the interval of TMY3, TMY2 and EPW records [s]
@@ -202,11 +228,14 @@ def read_csv(path: str | Path, interval_label: str = "ending", csv_timezone: str
     metadata : dict
         ``interval_s`` [s], ``utc_offset_s`` [s]; ``latitude``, ``longitude``, ``altitude`` None.
     """
-    df = pd.read_csv(path)
-    df.columns = [str(c).strip().lower() for c in df.columns]
+    df = pd.read_csv(path, sep=_csv_separator(path))
+    found = [str(c).strip() for c in df.columns]
+    df.columns = [CSV_ALIASES.get(_normal_name(c), _normal_name(c)) for c in found]
     for name in ("time", "ghi"):
         if name not in df.columns:
-            raise ValueError(f"the CSV has no '{name}' column (columns: {', '.join(CSV_COLUMNS)})")
+            raise ValueError(f"the CSV has no '{name}' column (found: {', '.join(found) or 'none'}; expected "
+                             f"{', '.join(CSV_COLUMNS)}, or a common spelling such as "
+                             f"{', '.join(sorted(k for k, v in CSV_ALIASES.items() if v == name)[:3])})")
     times = pd.to_datetime(df["time"], errors="coerce")
     if times.isna().any():
         raise ValueError(f"row {int(times.isna().to_numpy().argmax()) + 2}: cannot parse the time")
