@@ -54,3 +54,43 @@ def test_a_weather_csv_without_ghi_names_the_columns_it_has(tmp_path, capsys):
     assert main(["validate", str(_weather_case(tmp_path, ["when", "irradiance"], ","))]) == 2
     err = capsys.readouterr().err
     assert "found: when, irradiance" in err and "'time'" in err
+
+
+# ---- a sweep whose every run failed still has the summary's columns -----------------------------
+def test_a_sweep_whose_every_run_failed_has_every_column(tmp_path):
+    import shutil
+
+    import pvlib
+
+    import raccoonsim
+    from raccoonsim.batch.cluster import dask_client
+    from raccoonsim.config.sweepfile import plan_sweep
+
+    tmy = Path(pvlib.__file__).parent / "data" / "723170TYA.CSV"
+    files = []
+    for name in ("a.csv", "b.csv"):
+        shutil.copy(tmy, tmp_path / name)
+        files.append(str(tmp_path / name))
+    plan = plan_sweep({"scenario": DEFAULT, "days": 1,
+                       "grid": {"weather.path": files, "weather.model": ["file"], "weather.year": ["typical"]}})
+    for f in files:
+        Path(f).unlink()  # gone after planning: every run fails in its worker
+    with dask_client(workers=1) as client:
+        res = raccoonsim.run_sweep(plan, tmp_path / "out", client=client)
+    assert res.failed == 2
+    df = pd.read_parquet(tmp_path / "out" / "summary.parquet")
+    assert df.min_soc.isna().all() and df.min_soc.dtype.kind == "f"
+    from raccoonsim.batch.sweep import SUMMARY_COLUMNS
+
+    assert set(SUMMARY_COLUMNS) <= set(df.columns)
+
+
+def test_the_sweep_table_names_every_summary_key():
+    import raccoonsim
+    from raccoonsim.batch.sweep import SUMMARY_COLUMNS
+
+    s = raccoonsim.run(raccoonsim.load_scenario(DEFAULT, ["simulation.step_s=600"], days=0.1)).summary
+    assert list(SUMMARY_COLUMNS) == ["engine_wall_s" if k == "wall_s" else k for k in s]
+    kinds = {bool: "bool", str: "string", int: "int64", float: "float64"}
+    assert {k: kinds[type(v)] for k, v in s.items() if k != "wall_s"} == \
+        {k: v for k, v in SUMMARY_COLUMNS.items() if k != "engine_wall_s"}

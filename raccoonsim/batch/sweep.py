@@ -164,9 +164,29 @@ def execute(plan: Plan, out_dir: str | Path, client: Any, timeseries: bool = Fal
     return SweepResult(out, total, skipped, computed, failed)
 
 
-def _column(values: list[Any]):
+#: a run's summary keys (summary.json's, its ``wall_s`` as ``engine_wall_s``) and their types: the
+#: table has these columns whatever fails (a sweep whose every run failed included); a test holds
+#: the list to :func:`raccoonsim.sim.summary.summarize`'s keys
+SUMMARY_COLUMNS: dict[str, str] = {
+    "name": "string", "policy": "string", "complete": "bool", "sim_days": "float64", "engine_wall_s": "float64",
+    "available_wh": "float64", "harvested_wh": "float64", "curtailed_wh": "float64", "consumed_wh": "float64",
+    "logic_wh": "float64", "motor_wh": "float64", "sensor_loss_wh": "float64", "charger_loss_wh": "float64",
+    "converter_loss_wh": "float64", "battery_loss_wh": "float64", "stored_start_wh": "float64",
+    "stored_end_wh": "float64", "delta_stored_wh": "float64", "energy_balance_error_wh": "float64",
+    "energy_balance_rel": "float64", "initial_soc": "float64", "final_soc": "float64", "min_soc": "float64",
+    "min_voltage_v": "float64", "brownouts": "int64", "motor_undervoltage_stops": "int64",
+    "mppt_settling_s": "float64", "mppt_tracking_efficiency": "float64", "final_capacity_ah": "float64",
+    "equivalent_full_cycles": "float64", "brownout_s": "float64", "distance_m": "float64", "payload_wh": "float64",
+    "tasks_due": "int64", "tasks_done": "int64", "task_completion": "float64", "tasks_deferred": "int64",
+    "max_gap_s": "float64", "moving_s": "float64", "energy_positive": "bool",
+}
+
+
+def _column(values: list[Any], kind: str | None = None):
     import pyarrow as pa
 
+    if kind is not None and all(v is None for v in values):  # no run gave one: a typed column of nulls
+        return pa.array(values, type=pa.type_for_alias(kind))
     try:
         return pa.array(values)
     except (pa.ArrowInvalid, pa.ArrowTypeError):  # mixed types on one axis: keep them as text
@@ -188,7 +208,8 @@ def consolidate(plan: Plan, out_dir: str | Path):
     from ..outputs.writer import git_revision
 
     out = Path(out_dir)
-    rows, columns = [], dict.fromkeys([*plan.keys, "replicate", "run_seed", "run_id", "error", "wall_s", "cpu_s"])
+    rows, columns = [], dict.fromkeys([*plan.keys, "replicate", "run_seed", "run_id", "error", "wall_s", "cpu_s",
+                                       *SUMMARY_COLUMNS])
     for r in plan.runs:
         rec = _read_row(_row_path(out, r.run_id))
         if rec is None:
@@ -202,7 +223,8 @@ def consolidate(plan: Plan, out_dir: str | Path):
     meta = {"raccoonsim_version": __version__, "git_revision": git_revision(), "sweep_file": plan.source,
             "scenario_file": str(plan.scenario_path), "sweep": plan.spec.model_dump(mode="json"),
             "runs_planned": len(plan.runs), "runs_done": len(rows)}
-    table = pa.table({c: _column([row.get(c) for row in rows]) for c in columns},
+    kinds = {"error": "string", "wall_s": "float64", "cpu_s": "float64", **SUMMARY_COLUMNS}
+    table = pa.table({c: _column([row.get(c) for row in rows], kinds.get(c)) for c in columns},
                      metadata={"raccoonsim": json.dumps(meta)})
     tmp = out / f".{SUMMARY}.{uuid.uuid4().hex[:8]}.tmp"
     pq.write_table(table, tmp)
