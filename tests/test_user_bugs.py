@@ -94,3 +94,29 @@ def test_the_sweep_table_names_every_summary_key():
     kinds = {bool: "bool", str: "string", int: "int64", float: "float64"}
     assert {k: kinds[type(v)] for k, v in s.items() if k != "wall_s"} == \
         {k: v for k, v in SUMMARY_COLUMNS.items() if k != "engine_wall_s"}
+
+
+# ---- one meaning per energy name -----------------------------------------------------------
+def test_net_means_one_thing_in_the_report_compare_and_the_docs(tmp_path, capsys):
+    import re
+
+    from raccoonsim.batch.compare import net_wh
+
+    out = tmp_path / "run"
+    assert main(["run", DEFAULT, "--days", "1", "-q", "--no-plot", "--out", str(out)]) == 0
+    assert main(["report", str(out)]) == 0
+    page = (out / "report.html").read_text(encoding="utf-8")
+    table = page[page.index('id="daily-energy-table"'):]
+    table = table[:table.index("</table>")]
+    heads = re.findall(r"<th>(.*?)</th>", table)
+    assert not any("net" in h for h in heads), heads  # harvested - consumed is not compare's net
+    assert "surplus [Wh]" in heads
+    s = json.loads((out / "summary.json").read_text())
+    assert not any("net" in k for k in s)
+    # compare's net, as the docs define it
+    assert net_wh(s) == pytest.approx(s["harvested_wh"] + s["curtailed_wh"] - s["motor_wh"] - s["logic_wh"])
+    for doc in ("docs/outputs.md", "docs/policies.md"):
+        text = (ROOT / doc).read_text()
+        assert "harvested + curtailed − motor − logic" in text or \
+            "harvested_wh + curtailed_wh - motor_wh - logic_wh" in text, doc
+    assert "| `surplus` | harvested − consumed" in (ROOT / "docs" / "outputs.md").read_text()

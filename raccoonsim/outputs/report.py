@@ -51,7 +51,11 @@ def step_durations_s(ts: pd.DataFrame, step_s: float | None = None) -> np.ndarra
 
 
 def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFrame:
-    """Energy per local day [Wh]: harvested, logic, motor, consumed (= logic + motor), net.
+    """Energy per local day [Wh]: harvested, logic, motor, consumed (= logic + motor), surplus.
+
+    ``surplus_wh`` = harvested - consumed, before the sensor, charger, converter and battery
+    losses: not the change in stored energy, and not ``compare``'s ``net_wh`` (which adds the
+    curtailed harvest back; docs/outputs.md, "Energy names").
 
     Each row's powers are means over its step, so a row contributes E = P dt / 3600; a row is
     counted in the local day its step starts in.
@@ -68,7 +72,7 @@ def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFra
     -------
     pandas.DataFrame
         Indexed by the local day ``YYYY-MM-DD``: ``harvested_wh``, ``logic_wh``, ``motor_wh``,
-        ``consumed_wh``, ``net_wh``.
+        ``consumed_wh``, ``surplus_wh``.
     """
     dt_h = step_durations_s(ts, step_s) / 3600.0
     day = ts["time"].dt.strftime("%Y-%m-%d")
@@ -78,7 +82,7 @@ def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFra
                       "motor_wh": ts["motor_power_w"].to_numpy(dtype=float) * dt_h})
     daily = e.groupby("day", sort=True)[["harvested_wh", "logic_wh", "motor_wh"]].sum()
     daily["consumed_wh"] = daily["logic_wh"] + daily["motor_wh"]
-    daily["net_wh"] = daily["harvested_wh"] - daily["consumed_wh"]
+    daily["surplus_wh"] = daily["harvested_wh"] - daily["consumed_wh"]
     return daily
 
 
@@ -299,13 +303,15 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
     parts.append("</section>")
     section("daily-energy", "Energy per day", daily_energy_figure(daily),
             "Harvested (what the MPPT drew from the panel) against consumed at the rails (logic load + "
-            "motor), each power integrated over its step and summed per local day.")
+            "motor), each power integrated over its step and summed per local day. Surplus = harvested - "
+            "consumed, before the charger, converter, sensor and battery losses (so not the change in "
+            "stored energy).")
     parts.append("<table id=\"daily-energy-table\"><tr><th>day</th><th>harvested [Wh]</th><th>logic [Wh]</th>"
-                 "<th>motor [Wh]</th><th>consumed [Wh]</th><th>net [Wh]</th></tr>")
+                 "<th>motor [Wh]</th><th>consumed [Wh]</th><th>surplus [Wh]</th></tr>")
     for day, r in daily.iterrows():
         parts.append(f"<tr><td>{day}</td>" + "".join(
             f"<td class=\"num\">{r[c]:.4f}</td>" for c in ("harvested_wh", "logic_wh", "motor_wh", "consumed_wh",
-                                                          "net_wh")) + "</tr>")
+                                                          "surplus_wh")) + "</tr>")
     parts.append("</table></section>")
     section("position-field", "Position over the power field", position_field_figure(ts, field_day), field_caption)
     parts.append("</section>")
