@@ -151,7 +151,7 @@ def test_a_huge_value_is_quoted_in_a_few_dozen_characters(value, tmp_path, capsy
 
 def test_a_set_value_nested_too_deep_is_one_line(capsys):
     assert main(["validate", DEFAULT, "--set", "battery.capacity_ah=" + "[" * 5000 + "]" * 5000]) == 2
-    one_line_error(capsys.readouterr().err, "--set: battery.capacity_ah: value is not valid YAML at line 1",
+    one_line_error(capsys.readouterr().err, "(from --set): battery.capacity_ah: value is not valid YAML at line 1",
                     "nested deeper than")
 
 

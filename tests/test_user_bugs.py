@@ -120,3 +120,26 @@ def test_net_means_one_thing_in_the_report_compare_and_the_docs(tmp_path, capsys
         assert "harvested + curtailed − motor − logic" in text or \
             "harvested_wh + curtailed_wh - motor_wh - logic_wh" in text, doc
     assert "| `surplus` | harvested − consumed" in (ROOT / "docs" / "outputs.md").read_text()
+
+
+# ---- an unknown key gets a suggestion, and --set errors name the file ------------------------
+def test_an_unknown_key_in_the_file_suggests_the_schema_key(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("site:\n  lattitude_deg: 30\n")
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: site.lattitude_deg: unknown key; did you mean site.latitude_deg?" in err
+
+
+@pytest.mark.parametrize("override,hint", [("battery.capacity=4", "battery.capacity_ah"),
+                                           ("site.lattitude_deg=3", "site.latitude_deg"),
+                                           ("batery.capacity_ah=4", "battery.capacity_ah")])
+def test_an_unknown_key_in_set_names_the_file_and_suggests(capsys, override, hint):
+    assert main(["validate", DEFAULT, "--set", override]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: {DEFAULT} (from --set): {override.split('=')[0]}: unknown key; did you mean {hint}?"
+
+
+def test_a_key_far_from_any_gets_no_guess(capsys):
+    assert main(["validate", DEFAULT, "--set", "zzzz.qqqq=1"]) == 2
+    assert capsys.readouterr().err.strip().endswith("zzzz.qqqq: unknown key")

@@ -135,7 +135,7 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
             node = child
             continue
         if model is None or part not in model.model_fields:
-            raise ScenarioError("--set", key, "unknown key")
+            raise ScenarioError("--set", key, "unknown key" + suggest_key(key))
         if last:
             node[part] = value
             return
@@ -149,6 +149,45 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
         if not isinstance(child, dict):
             raise ScenarioError("--set", key, f"{where} is not a section")
         node = child
+
+
+def _section_at(parts: list[str]) -> type[BaseModel] | None:
+    """The schema section at the dotted path ``parts`` (list indices and fault kinds skipped), or None."""
+    model: type[BaseModel] | None = Scenario
+    for part in parts:
+        if part.isdigit():
+            continue
+        if part in FAULT_KINDS:  # a fault entry's tag, in pydantic's error location
+            model = FAULT_KINDS[part]
+            continue
+        if model is None or part not in model.model_fields:
+            return None
+        model = field_model(model, part)
+    return model
+
+
+def _dotted_keys(model: type[BaseModel], prefix: str = "") -> list[str]:
+    out = []
+    for name in model.model_fields:
+        sub = field_model(model, name)
+        out.append(prefix + name)
+        if sub is not None and get_origin(model.model_fields[name].annotation) is not list:
+            out.extend(_dotted_keys(sub, f"{prefix}{name}."))
+    return out
+
+
+def suggest_key(key: str) -> str:
+    """``"; did you mean site.latitude_deg?"`` for an unknown dotted ``key`` close to a schema key, else ''."""
+    import difflib
+
+    parts = key.split(".")
+    section = _section_at(parts[:-1])
+    if section is not None:
+        close = difflib.get_close_matches(parts[-1], list(section.model_fields), n=1, cutoff=0.6)
+        if close:
+            return f"; did you mean {'.'.join([*parts[:-1], close[0]])}?"
+    close = difflib.get_close_matches(key, _dotted_keys(Scenario), n=1, cutoff=0.75)
+    return f"; did you mean {close[0]}?" if close else ""
 
 
 def _list_item_model(name: str, item: dict[str, Any]) -> type[BaseModel] | None:
@@ -168,7 +207,7 @@ def validation_error(source: str, exc: ValidationError) -> ScenarioError:
     if err["type"] == "value_error":  # a validator's own sentence, without pydantic's prefix
         msg = msg.removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
-        msg = "unknown key"
+        msg = "unknown key" + suggest_key(key or "")
     elif err["type"] == "literal_error":
         msg = f"{msg} (got {short_repr(err.get('input'))})"
     elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
@@ -303,8 +342,11 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
         resolve_path(data, key, Path(path).resolve().parent)
     set_keys: list[tuple[str, str]] = []
     for text in overrides:
-        key, value = parse_override(text)
-        apply_override(data, key, value)
+        try:
+            key, value = parse_override(text)
+            apply_override(data, key, value)
+        except ScenarioError as exc:  # name the file the override was for, as every other error does
+            raise ScenarioError(f"{path} (from --set)", exc.key, exc.message) from None
         if key in PATH_KEYS:
             resolve_path(data, key, Path.cwd())
         set_keys.append((key, "--set"))

@@ -303,7 +303,7 @@ def _check_error_line(err: str, path: Path, must_blame: str | None, via_set: boo
     assert sep and key and message, line
     if must_blame is not None:
         assert key == must_blame or key.startswith(must_blame + "."), (must_blame, line)
-    elif message != "unknown key":  # a key of the schema, perhaps with a list index
+    elif not message.startswith("unknown key"):  # a key of the schema, perhaps with a list index
         assert any(key == p or key.startswith(p + ".") for p in SCHEMA_PATHS), line
 
 
