@@ -29,15 +29,54 @@ __all__ = ["app", "entry", "main"]
 
 
 @app.callback(invoke_without_command=True)
-def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")) -> None:
+def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit."),
+          verbose: int = typer.Option(0, "--verbose", "-v", count=True,
+                                      help="Say what happens inside on stderr: files read, caches hit or built, "
+                                           "numba compiling (-vv: more detail).")) -> None:
     if version:
         typer.echo(f"raccoonsim {__version__}")
         raise typer.Exit(0)
+    from .verbose import enable_logging
+
+    enable_logging(verbose)  # 0: quiet again (main may be called many times in one process)
+
+
+#: what ``--help`` shows for an option's value (by option), instead of typer's ``<float>``
+METAVARS = {"--set": "KEY=VALUE", "--out": "PATH", "--days": "N", "--min-soc": "F", "--policies": "A,B,...",
+            "--vary": "KEY", "--range": "LO,HI", "--tol": "T", "--scheduler": "ADDRESS", "--workers": "N",
+            "--move": "N", "--day": "YYYY-MM-DD", "--json": "", "--junit": "FILE"}
+_TYPE_METAVARS = {"float": "NUMBER", "integer": "N", "int": "N", "text": "TEXT", "str": "TEXT", "path": "PATH"}
+
+
+def _readable_metavars(cmd) -> None:
+    """Name each parameter's value as the README does (SCENARIO, KEY=VALUE, N), flags with none."""
+    for param in getattr(cmd, "params", []):
+        if getattr(param, "param_type_name", "") == "argument":
+            name = (param.name or "arg").upper() + ("..." if param.nargs != 1 else "")
+            param.metavar = name
+            # the usage line as the README writes it (SCENARIO, not {scenario}); no <list[Path]> column
+            param.get_usage_pieces = lambda ctx, name=name: [name]
+            param.display_type_rich = lambda ctx: ""
+        elif getattr(param, "param_type_name", "") == "option":
+            if getattr(param, "is_flag", False) or getattr(param, "count", False):
+                param.metavar = ""
+                continue
+            long = next((o for o in param.opts if o.startswith("--")), "")
+            meta = METAVARS.get(long) or _TYPE_METAVARS.get(getattr(param.type, "name", ""), "VALUE")
+            param.metavar = meta + ("..." if param.nargs != 1 else "")
+    if hasattr(cmd, "get_help_option"):  # --help is a flag too (made once per command, then kept)
+        ctx = cmd.context_class(cmd, info_name=cmd.name)
+        help_opt = cmd.get_help_option(ctx)
+        if help_opt is not None:
+            help_opt.metavar = ""
+    for sub in getattr(cmd, "commands", {}).values():
+        _readable_metavars(sub)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI on ``argv``; return the exit code (never raises for user errors)."""
     cmd = typer.main.get_command(app)
+    _readable_metavars(cmd)
     try:
         rv = cmd.main(args=list(sys.argv[1:] if argv is None else argv), prog_name="raccoonsim",
                       standalone_mode=False)

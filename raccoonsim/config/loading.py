@@ -8,6 +8,7 @@ file (or the command-line flag) and the dotted key path, on one line.
 from __future__ import annotations
 
 import copy
+import logging
 import reprlib
 from pathlib import Path
 from typing import Any, get_origin
@@ -251,6 +252,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """The scenario file's mapping of sections (duplicate keys and unreadable files are a :class:`ScenarioError`)."""
     path = Path(path)
+    logging.getLogger(__name__).info("reading the scenario %s", path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

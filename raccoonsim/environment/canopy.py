@@ -43,6 +43,7 @@ Cache
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -56,6 +57,8 @@ from ..hardware.wire import WireGeometry
 from ..schema.scenario import Canopy, Wire
 from .canopy_raster import (CanopyRaster, HeightModel, canopy_for_scenario, check_wire_on_raster,  # noqa: F401
                             load_height_model, raster_from_height_model, read_height_model, synthetic_canopy)
+
+LOG = logging.getLogger(__name__)
 
 #: Bump when the ray marching changes, so cached tables from older code are not reused.
 SHADING_ALGORITHM_VERSION = 2
@@ -362,9 +365,11 @@ def sky_view_cached(raster: CanopyRaster | None, points_xyz: np.ndarray) -> SkyV
         with np.load(path, allow_pickle=False) as z:
             view = SkyView(hemisphere_t=z["hemisphere_t"], horizon_t=z["horizon_t"])
         if view.hemisphere_t.shape[1] == view.horizon_t.shape[1] == np.asarray(points_xyz).shape[0]:
+            LOG.info("sky view: cache hit (%s)", path)
             return view
     except Exception:  # absent or damaged: compute it
         pass
+    LOG.info("sky view: not cached, computing it (%s)", path)
     view = sky_view(raster, points_xyz)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -405,6 +410,9 @@ class ShadingTable:
             self._done[:] = True
             self.cache_path = None
         self.bins_loaded = self._merge_cache()
+        if self.cache_path is not None:
+            LOG.info("shading table: %d of %d sun bins read from the cache (%s); the rest are computed as "
+                     "the sun reaches them", self.bins_loaded, self._done.size, self.cache_path)
 
     def key(self) -> str:
         """:func:`table_key` of this table."""
@@ -448,6 +456,7 @@ class ShadingTable:
             os.replace(tmp, self.cache_path)
         except OSError:  # a read-only or full cache is only a lost speed-up
             return False
+        LOG.info("shading table: new sun bins saved to the cache (%s)", self.cache_path)
         self._dirty = False
         return True
 

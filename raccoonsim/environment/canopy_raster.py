@@ -21,6 +21,7 @@ The shading these rasters cast is in :mod:`raccoonsim.environment.canopy`.
 from __future__ import annotations
 
 import hashlib
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -290,6 +291,7 @@ def load_height_model(path: str | Path | None) -> HeightModel:
     if not path or not Path(path).is_file():
         raise ScenarioError(str(path), "canopy.path", "no such canopy height model")
     try:
+        logging.getLogger(__name__).info("reading the canopy height model %s", path)
         return read_height_model(path)
     except Exception as exc:  # rasterio and numpy raise many types for a bad file
         msg = " ".join(str(exc).split()) or exc.__class__.__name__

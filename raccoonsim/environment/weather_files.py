@@ -21,6 +21,7 @@ CSV
 from __future__ import annotations
 
 import functools
+import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +32,8 @@ import pvlib
 
 from ..errors import ScenarioError
 from ..schema.scenario import Scenario
+
+LOG = logging.getLogger(__name__)
 
 #: the columns of a CSV weather file (``time`` and ``ghi`` required)
 CSV_COLUMNS = ("time", "ghi", "dni", "dhi", "temp_air", "wind_speed")
@@ -262,6 +265,7 @@ READERS = {"tmy3": read_tmy3, "tmy2": read_tmy2, "epw": read_epw}
 @functools.lru_cache(maxsize=8)
 def _read_cached(path: str, mtime_ns: int, fmt: str, interval_label: str, csv_timezone: str,
                  year: str) -> WeatherRecords:
+    LOG.info("reading the weather file %s (%s)", path, fmt)
     if fmt in READERS:
         data, meta = READERS[fmt](path)
         typical = year != "actual"

@@ -29,6 +29,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import logging
 import math
 import os
 import tempfile
@@ -40,6 +41,8 @@ import pvlib
 from ..cache import cache_dir
 from .iv_curve import (DARK_W_M2, STC_C, STC_W_M2, current_scale, iv_curve, max_power_point, open_circuit_voltage_v,
                        single_diode_params)
+
+LOG = logging.getLogger(__name__)
 
 #: the irradiance levels [W/m2] of the tracking-efficiency table
 DEFAULT_LEVELS_W_M2 = (20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
@@ -305,12 +308,15 @@ def po_characteristics_cached(module: str, peak_power_w: float, step_v: float, p
     path = where / f"po-{hashlib.sha256(key.encode()).hexdigest()[:32]}.npz" if where is not None else None
     if path is not None and path.is_file():
         try:
+            LOG.info("P&O characteristics: cache hit (%s)", path)
             with np.load(path, allow_pickle=False) as z:
                 return PoCharacteristics(z["irradiance_w_m2"], z["tracking_efficiency"], float(z["settling_s"]),
                                          z["settling_by_step_s"], z["efficiency_by_phase"], z["v_start_v"],
                                          float(z["step_v"]), float(z["period_s"]), float(z["band"]))
         except Exception:  # a damaged cache file is only a lost speed-up
             pass
+    LOG.info("P&O characteristics: simulating the tracker on the panel's I-V curve (%s)",
+             "cache off" if path is None else f"then cached in {path}")
     characteristics = po_characteristics(module, peak_power_w, step_v, period_s, levels, cell_temp_c)
     if path is not None:
         try:
