@@ -41,3 +41,62 @@ def test_verbose_says_what_it_reads_and_what_the_caches_do(tmp_path, capsys, mon
     assert "cache hit" in capsys.readouterr().err
     assert main([*args, "--out", str(tmp_path / "c")]) == 0
     assert "raccoonsim:" not in capsys.readouterr().err  # quiet without -v
+
+
+# ---- machine-readable output ------------------------------------------------------------------
+def test_check_json_is_one_document_with_the_verdict(capsys):
+    rc = main(["check", DEFAULT, "--days", "1", "--json", "--set", "simulation.step_s=600"])
+    doc = json.loads(capsys.readouterr().out)  # stdout is the document and nothing else
+    assert rc == 0 and doc["passed"] is True and doc["command"] == "check"
+    (entry,) = doc["scenarios"]
+    assert entry["scenario"] == DEFAULT and entry["passed"] is True and 0 < entry["min_soc"] <= 1
+
+
+def test_check_junit_marks_the_failing_scenario(tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+
+    junit = tmp_path / "reports" / "energy.xml"
+    rc = main(["check", DEFAULT, "--days", "1", "--min-soc", "0.99", "--junit", str(junit), "--json"])
+    assert rc == 1 and json.loads(capsys.readouterr().out)["passed"] is False
+    suite = ET.parse(junit).getroot().find("testsuite")
+    assert suite.get("tests") == "1" and suite.get("failures") == "1"
+    failure = suite.find("testcase").find("failure")
+    assert "min SOC" in failure.get("message")
+
+
+def test_compare_json_and_a_table_that_fits_80_columns(tmp_path, capsys, monkeypatch):
+    from rich.console import Console
+
+    import raccoonsim.cli.simulate as sim_cli
+
+    out = tmp_path / "c"
+    assert main(["compare", DEFAULT, "--days", "1", "--policies", "stationary,oracle", "--out", str(out),
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [p["policy"] for p in doc["policies"]] == ["stationary", "oracle"]
+    assert doc["policies"][1]["oracle_fraction"] == pytest.approx(1.0)
+    monkeypatch.setattr(sim_cli, "console", lambda stderr=False: Console(width=80, stderr=stderr, soft_wrap=True))
+    assert main(["compare", DEFAULT, "--days", "1", "--policies", "stationary,oracle", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "…" not in text and "positive" in text
+    table = text[:text.index("net = ")].splitlines()
+    assert max(len(line) for line in table) <= 80 and "energy-" in text
+
+
+def test_compare_runs_the_five_policies_by_default():
+    import inspect
+
+    import raccoonsim.cli.simulate as sim_cli
+    from raccoonsim.control.registry import POLICIES
+
+    default = inspect.signature(sim_cli.compare).parameters["policies"].default.default
+    assert sorted(default.split(",")) == sorted(POLICIES)
+    assert "shade_map" in default.split(",")
+
+
+def test_size_json_is_one_document(capsys):
+    rc = main(["size", DEFAULT, "--vary", "battery.capacity_ah", "--range", "0.5,4", "--tol", "2", "--days", "1",
+               "--workers", "1", "--json", "--set", "simulation.step_s=600"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and doc["command"] == "size" and doc["key"] == "battery.capacity_ah"
+    assert doc["status"] in ("found", "lo_passes") and 0.5 <= doc["value"] <= 4

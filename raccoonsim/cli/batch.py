@@ -77,6 +77,8 @@ def size(
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help=SCHEDULER_HELP),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help=WORKERS_HELP),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON document on stdout instead of the text "
+                                                       "(for CI; exit codes unchanged)."),
 ) -> int:
     """The smallest value of a key for which the run stays energy-positive (parallel bisection on Dask)."""
     from ..batch.sizing import parse_range
@@ -90,6 +92,13 @@ def size(
     r = api_size(scenario, vary, lo, hi, min_soc=min_soc, tol=tol, days=days, overrides=set_,
                  scheduler=scheduler, workers=workers)
     need = "energy-positive" + (f" with SOC >= {min_soc:g}" if min_soc is not None else "")
+    if as_json:
+        from dataclasses import asdict
+
+        from .machine import print_json
+
+        print_json({"command": "size", "scenario": str(scenario), "requirement": need, **asdict(r)})
+        return 1 if r.status == "hi_fails" else 0
     out = console()
     if r.status == "hi_fails":
         s = r.fail_summary

@@ -11,12 +11,20 @@ from typing import Any, Optional
 import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich import box
 from rich.table import Table
 
 from ..config.loading import load_scenario
 from ..errors import ScenarioError
 from ..schema.scenario import Scenario
 from .app import DAYS_HELP, SET_HELP, RunFailed, app, console, terminate_as_interrupt
+
+
+JSON_HELP = "Print one JSON document on stdout instead of the table (for CI; exit codes unchanged)."
+#: a scenario's entry in ``check --json``, beside ``scenario`` and ``passed`` (summary.json's keys)
+CHECK_KEYS = ("name", "policy", "sim_days", "min_soc", "final_soc", "min_voltage_v", "brownouts",
+              "motor_undervoltage_stops", "delta_stored_wh", "harvested_wh", "consumed_wh", "energy_positive",
+              "wall_s")
 
 
 def _run_one(sc: Scenario, source: str, out_dir: Path | None, show_progress: bool, resume: bool = False):
@@ -138,6 +146,9 @@ def check(
                                   help="A run passes only if its SOC stays above this throughout."),
     days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
+    junit: Optional[Path] = typer.Option(None, "--junit", help="Also write a JUnit XML file (a test case per "
+                                                               "scenario) for CI test reports."),
 ) -> int:
     """Run each scenario; exit 0 if every one stays energy-positive, 1 if any does not."""
     loaded = [(p, load_scenario(p, set_, days=days)) for p in scenarios]  # all validated before any runs
@@ -145,6 +156,7 @@ def check(
     for col in ("scenario", "policy", "days", "min SOC", "min V", "brownouts", "Δ stored Wh", "result"):
         table.add_column(col, justify="right" if col not in ("scenario", "policy", "result") else "left")
     failed = 0
+    results = []
     for path, sc in loaded:
         s = _run_one(sc, str(path), None, show_progress=sys.stderr.isatty()).summary
         ok = bool(s["energy_positive"] and s["min_soc"] > min_soc)
@@ -152,10 +164,38 @@ def check(
         table.add_row(str(path), s["policy"], f"{s['sim_days']:.1f}", f"{s['min_soc']:.3f}",
                       f"{s['min_voltage_v']:.2f}", str(s["brownouts"]), f"{s['delta_stored_wh']:+.2f}",
                       "pass" if ok else "FAIL")
+        results.append({"scenario": str(path), "passed": ok, **{k: s[k] for k in CHECK_KEYS}})
+    verdict = (f"{len(loaded) - failed} of {len(loaded)} scenarios energy-positive "
+               f"(SOC above {min_soc:g} and no brownout throughout)")
+    if junit is not None:
+        from .machine import write_junit
+
+        write_junit(junit, "raccoonsim check", [
+            {"name": r["scenario"], "time_s": r["wall_s"],
+             "failure": None if r["passed"] else _check_failure(r, min_soc)} for r in results])
+    if as_json:
+        from .machine import print_json
+
+        print_json({"command": "check", "passed": not failed, "min_soc": min_soc, "scenarios": results})
+        return 1 if failed else 0
     console().print(table)
-    console().print(f"{len(loaded) - failed} of {len(loaded)} scenarios energy-positive "
-                    f"(SOC above {min_soc:g} and no brownout throughout)")
+    console().print(verdict)
+    if junit is not None:
+        console().print(f"wrote {junit}", markup=False)
     return 1 if failed else 0
+
+
+def _check_failure(r: dict[str, Any], min_soc: float) -> str:
+    why = []
+    if r["min_soc"] <= min_soc:
+        why.append(f"min SOC {r['min_soc']:.3f} <= {min_soc:g}")
+    if r["brownouts"]:
+        why.append(f"{r['brownouts']} brownouts")
+    if r["motor_undervoltage_stops"]:
+        why.append(f"{r['motor_undervoltage_stops']} motor undervoltage stops")
+    if not why:
+        why.append(f"not energy-positive (min voltage {r['min_voltage_v']:.2f} V)")
+    return "; ".join(why)
 
 
 @app.command()
@@ -179,12 +219,13 @@ def validate(
 @app.command()
 def compare(
     scenario: Path = typer.Argument(..., help="Scenario YAML file."),
-    policies: str = typer.Option("paper_sts,stationary,periodic_sweep,oracle", "--policies",
+    policies: str = typer.Option("paper_sts,stationary,periodic_sweep,shade_map,oracle", "--policies",
                                  help="Comma-separated policy kinds to run on the same scenario."),
     days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
     out: Optional[Path] = typer.Option(None, "--out", "-o",
                                        help="Output directory (default: out/<scenario file stem>-compare)."),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> int:
     """Run several policies on the same scenario; write comparison.parquet and comparison.png."""
     from ..batch import compare as cmp
@@ -210,11 +251,20 @@ def compare(
     meta["policies"] = kinds
     cmp.write_parquet(df, out_dir / "comparison.parquet", meta)
     cmp.comparison_png(df, out_dir / "comparison.png", f"{sc.name}: {sc.simulation.duration_days:g} days")
-    t = Table(title=f"{sc.name}  ({scenario}, {sc.simulation.duration_days:g} days)", header_style="bold")
-    heads = ["policy", "harvested Wh", "motor Wh", "net Wh", "of oracle", "distance m", "min SOC", "energy-positive",
-             "curtailed Wh"]
+    if as_json:
+        from .machine import print_json
+
+        print_json({"command": "compare", "scenario": str(scenario), "name": sc.name,
+                    "days": sc.simulation.duration_days, "out": str(out_dir),
+                    "net": "harvested + curtailed - motor - logic", "policies": df.to_dict(orient="records")})
+        return 0
+    # two-line headers, columns a space apart: the table fits 80 columns (a CI log) without cutting anything short
+    t = Table(title=f"{sc.name}  ({scenario}, {sc.simulation.duration_days:g} days)", header_style="bold",
+              box=box.SIMPLE_HEAD, padding=(0, 0))
+    heads = ["policy", "harvested\nWh", "motor\nWh", "net\nWh", "of\noracle", "distance\nm", "min\nSOC",
+             "energy-\npositive", "curtailed\nWh"]
     for h in heads:
-        t.add_column(h, justify="left" if h == "policy" else "right")
+        t.add_column(h, justify="left" if h == "policy" else "right", no_wrap=True)
     for r in df.itertuples():
         frac = "-" if np.isnan(r.oracle_fraction) else f"{r.oracle_fraction:.1%}"
         t.add_row(r.policy, f"{r.harvested_wh:.2f}", f"{r.motor_wh:.3f}", f"{r.net_wh:.2f}", frac,
@@ -229,6 +279,6 @@ def compare(
             tm.add_row(r.policy, str(r.tasks_due), str(r.tasks_done), f"{r.task_completion:.1%}",
                        f"{r.max_gap_s / 3600:.1f}")
         console().print(tm)
-    console().print("net = harvested + curtailed - motor - logic (what the positions offered, less the loads at their rails)")
+    console().print("net = harvested + curtailed - motor - logic (see docs/outputs.md, Energy names)")
     console().print(f"wrote {out_dir}/comparison.parquet, comparison.png")
     return 0
