@@ -100,3 +100,38 @@ def test_size_json_is_one_document(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["command"] == "size" and doc["key"] == "battery.capacity_ah"
     assert doc["status"] in ("found", "lo_passes") and 0.5 <= doc["value"] <= 4
+
+
+# ---- default output locations: one rule, and no silent overwrite by other settings -------------
+def test_a_run_with_other_settings_gets_its_own_default_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    base = ["run", DEFAULT, "-q", "--no-plot"]
+    assert main([*base, "--days", "0.5"]) == 0
+    assert main([*base, "--days", "0.5", "--set", "policy.kind=stationary"]) == 0
+    dirs = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert len(dirs) == 2 and all(d.startswith("crystal-cove-28d-") for d in dirs)
+    assert any(d.startswith("crystal-cove-28d-stationary-") for d in dirs)
+    policies = {json.loads((tmp_path / "out" / d / "summary.json").read_text())["policy"] for d in dirs}
+    assert policies == {"paper_sts", "stationary"}
+    out = capsys.readouterr().out
+    assert "wrote out/crystal-cove-28d-stationary-" in out
+    # the same settings again: the same folder (so --resume finds it), replaced
+    assert main([*base, "--days", "0.5", "--set", "policy.kind=stationary"]) == 0
+    assert len(list((tmp_path / "out").iterdir())) == 2
+
+
+def test_the_default_folder_without_changes_is_the_stem():
+    from raccoonsim.cli import defaults
+
+    assert defaults.run_dir(Path("s/crystal-cove-28d.yaml"), "paper_sts", [], None) == Path("out/crystal-cove-28d")
+    assert defaults.compare_dir(Path("s/x.yaml"), [], None) == Path("out/x-compare")
+    assert defaults.run_dir(Path("x.yaml"), "oracle", ["a.b=1"], None) != defaults.run_dir(Path("x.yaml"), "oracle",
+                                                                                           ["a.b=2"], None)
+
+
+def test_plot_field_writes_under_out_like_every_other_command(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["plot", "field", DEFAULT, "--day", "2025-06-02", "--set", "simulation.step_s=600"]) == 0
+    assert not list(tmp_path.glob("*.png"))  # nothing in the working directory
+    (png,) = (tmp_path / "out").glob("crystal-cove-28d-*-field/field-2025-06-02.png")
+    assert png.read_bytes()[:4] == b"\x89PNG"

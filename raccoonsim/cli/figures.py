@@ -9,6 +9,7 @@ import typer
 
 from ..config.loading import load_scenario
 from ..errors import ScenarioError
+from . import defaults
 from .app import SET_HELP, app, console
 
 plot_app = typer.Typer(no_args_is_help=True, help="Figures of a scenario's environment (PNG).")
@@ -19,7 +20,7 @@ app.add_typer(plot_app, name="plot")
 def plot_field(
     scenario: Path = typer.Argument(..., help="Scenario YAML file."),
     day: Optional[str] = typer.Option(None, "--day", help="Local date YYYY-MM-DD (default: the run's first day)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="PNG file (default: field-<scenario>-<date>.png)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="PNG file (default: out/<scenario file stem>-field/field-<date>.png)."),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
 ) -> int:
     """Draw one day's power field (available panel power over time and wire position)."""
@@ -55,7 +56,8 @@ def plot_field(
         check_input_files(sc, str(scenario))
         index = 0
     fd = field_of_day(sc, index)  # the run's own seeds: the same stand and clouds as a run
-    path = out if out is not None else Path(f"field-{scenario.stem}-{date:%Y-%m-%d}.png")
+    path = out if out is not None else defaults.field_png(scenario, f"{date:%Y-%m-%d}", set_)
+    path.parent.mkdir(parents=True, exist_ok=True)
     field_png(fd, path, f"{sc.name}: power field on {date:%Y-%m-%d} ({sc.weather.model} sky, "
                         f"canopy {sc.canopy.source})", start_m=sc.robot.start_m)
     console().print(f"wrote {path}")

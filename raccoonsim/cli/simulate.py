@@ -10,13 +10,14 @@ from typing import Any, Optional
 
 import numpy as np
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich import box
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from ..config.loading import load_scenario
 from ..errors import ScenarioError
 from ..schema.scenario import Scenario
+from . import defaults
 from .app import DAYS_HELP, SET_HELP, RunFailed, app, console, terminate_as_interrupt
 
 
@@ -88,7 +89,8 @@ def _check_replaceable(d: Path) -> None:
 @app.command()
 def run(
     scenario: Path = typer.Argument(..., help="Scenario YAML file."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output directory (default: out/<scenario file stem>)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output directory (default: out/<scenario file stem>; "
+                                   "with --set or --days, out/<stem>-<policy>-<hash of them>)."),
     days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary table."),
@@ -98,7 +100,7 @@ def run(
 ) -> int:
     """Simulate a scenario; write timeseries.parquet, events.parquet, summary.json and overview.png."""
     sc = load_scenario(scenario, set_, days=days)
-    out_dir = out if out is not None else Path("out") / scenario.stem
+    out_dir = out if out is not None else defaults.run_dir(scenario, sc.policy.kind, set_, days)
     partial = out_dir.with_name(out_dir.name + ".partial")
     for d in (out_dir, partial):  # only ever replace what an earlier run wrote
         _check_replaceable(d)
@@ -223,7 +225,8 @@ def compare(
                                  help="Comma-separated policy kinds to run on the same scenario."),
     days: Optional[float] = typer.Option(None, "--days", help=DAYS_HELP),
     out: Optional[Path] = typer.Option(None, "--out", "-o",
-                                       help="Output directory (default: out/<scenario file stem>-compare)."),
+                                       help="Output directory (default: out/<scenario file stem>-compare; "
+                                            "with --set or --days, out/<stem>-<hash of them>-compare)."),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> int:
@@ -240,7 +243,7 @@ def compare(
     if len(set(kinds)) != len(kinds):
         raise ScenarioError("--policies", None, "a policy is named twice")
     sc = load_scenario(scenario, set_, days=days)
-    out_dir = out if out is not None else Path("out") / f"{scenario.stem}-compare"
+    out_dir = out if out is not None else defaults.compare_dir(scenario, set_, days)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(str(out_dir), None, "--out exists and is not a directory")
     err = console(stderr=True)
