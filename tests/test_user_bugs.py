@@ -143,3 +143,17 @@ def test_an_unknown_key_in_set_names_the_file_and_suggests(capsys, override, hin
 def test_a_key_far_from_any_gets_no_guess(capsys):
     assert main(["validate", DEFAULT, "--set", "zzzz.qqqq=1"]) == 2
     assert capsys.readouterr().err.strip().endswith("zzzz.qqqq: unknown key")
+
+
+def test_plot_field_on_a_day_outside_the_run_with_a_leaf_area_index(tmp_path, capsys):
+    out = tmp_path / "f.png"
+    assert main(["plot", "field", GREENSBORO, "--day", "2025-07-15", "--out", str(out),
+                 "--set", "simulation.duration_days=1", "--set", "simulation.step_s=600"]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_an_unknown_key_of_a_fault_suggests_the_key_of_its_kind(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("faults:\n  - {kind: motor_stall, durration_h: 3}\n")
+    assert main(["validate", str(bad)]) == 2
+    assert "unknown key; did you mean faults.0.duration_h?" in capsys.readouterr().err

@@ -186,7 +186,8 @@ def suggest_key(key: str) -> str:
     if section is not None:
         close = difflib.get_close_matches(parts[-1], list(section.model_fields), n=1, cutoff=0.6)
         if close:
-            return f"; did you mean {'.'.join([*parts[:-1], close[0]])}?"
+            prefix = [p for p in parts[:-1] if p not in FAULT_KINDS]  # pydantic's tag is no key of the file
+            return f"; did you mean {'.'.join([*prefix, close[0]])}?"
     close = difflib.get_close_matches(key, _dotted_keys(Scenario), n=1, cutoff=0.75)
     return f"; did you mean {close[0]}?" if close else ""
 
