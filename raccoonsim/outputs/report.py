@@ -63,7 +63,11 @@ def step_durations_s(ts: pd.DataFrame, step_s: float | None = None) -> np.ndarra
 
 
 def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFrame:
-    """Energy per local day [Wh]: harvested, logic, motor, consumed (= logic + motor), net.
+    """Energy per local day [Wh]: harvested, logic, motor, consumed (= logic + motor), surplus.
+
+    ``surplus_wh`` = harvested - consumed, before the sensor, charger, converter and battery
+    losses: not the change in stored energy, and not ``compare``'s ``net_wh`` (which adds the
+    curtailed harvest back; docs/outputs.md, "Energy names").
 
     Each row's powers are means over its step, so a row contributes E = P dt / 3600; a row is
     counted in the local day its step starts in.
@@ -80,7 +84,7 @@ def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFra
     -------
     pandas.DataFrame
         Indexed by the local day ``YYYY-MM-DD``: ``harvested_wh``, ``logic_wh``, ``motor_wh``,
-        ``consumed_wh``, ``net_wh``.
+        ``consumed_wh``, ``surplus_wh``.
     """
     dt_h = step_durations_s(ts, step_s) / 3600.0
     local_day = pd.DatetimeIndex(local_times(ts["time"])).floor("D")  # wall-clock date: no DST to trip on
@@ -92,7 +96,7 @@ def daily_energy_wh(ts: pd.DataFrame, step_s: float | None = None) -> pd.DataFra
                       "motor_wh": ts["motor_power_w"].to_numpy(dtype=float) * dt_h})
     daily = e.groupby("day", sort=True)[["harvested_wh", "logic_wh", "motor_wh"]].sum()
     daily["consumed_wh"] = daily["logic_wh"] + daily["motor_wh"]
-    daily["net_wh"] = daily["harvested_wh"] - daily["consumed_wh"]
+    daily["surplus_wh"] = daily["harvested_wh"] - daily["consumed_wh"]
     return daily
 
 
@@ -117,9 +121,9 @@ def period_energy_wh(daily: pd.DataFrame, period: str) -> pd.DataFrame:
     pandas.DataFrame
         Indexed by the period's label (the day ``YYYY-MM-DD``; the week's first and last days
         ``YYYY-MM-DD – YYYY-MM-DD``; the month ``YYYY-MM``): ``days`` (local days in it),
-        ``harvested_wh``, ``logic_wh``, ``motor_wh``, ``consumed_wh``, ``net_wh`` (totals).
+        ``harvested_wh``, ``logic_wh``, ``motor_wh``, ``consumed_wh``, ``surplus_wh`` (totals).
     """
-    cols = ["harvested_wh", "logic_wh", "motor_wh", "consumed_wh", "net_wh"]
+    cols = ["harvested_wh", "logic_wh", "motor_wh", "consumed_wh", "surplus_wh"]
     if period == "day" or daily.empty:
         out = daily[cols].copy()
         out.insert(0, "days", 1)
@@ -456,9 +460,11 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
     if period == "day":
         section("daily-energy", "Energy per day", daily_energy_figure(energy, period),
                 "Harvested (what the MPPT drew from the panel) against consumed at the rails (logic load + "
-                "motor), each power integrated over its step and summed per local day.")
+                "motor), each power integrated over its step and summed per local day. Surplus = harvested - "
+                "consumed, before the charger, converter, sensor and battery losses (so not the change in "
+                "stored energy).")
         parts.append("<table id=\"daily-energy-table\"><tr><th>day</th><th>harvested [Wh]</th><th>logic [Wh]</th>"
-                     "<th>motor [Wh]</th><th>consumed [Wh]</th><th>net [Wh]</th></tr>")
+                     "<th>motor [Wh]</th><th>consumed [Wh]</th><th>surplus [Wh]</th></tr>")
     else:
         rule = (f"per day up to {DAILY_MAX_DAYS} days of run, per week (7-day blocks from the first day) up to "
                 f"{WEEKLY_MAX_DAYS}, per calendar month beyond")
@@ -466,14 +472,15 @@ def render_html(ts: pd.DataFrame, events: pd.DataFrame, summary: dict[str, Any],
                 f"Harvested (what the MPPT drew from the panel) against consumed at the rails (logic load + "
                 f"motor), each power integrated over its step, summed per local day, and shown per {period} "
                 f"for this {_fmt(n_days)}-day run ({rule}): each bar the {period}'s mean per day, the table "
-                f"its totals.")
+                f"its totals. Surplus = harvested - consumed, before the charger, converter, sensor and battery "
+                f"losses (so not the change in stored energy).")
         parts.append(f"<table id=\"{period}ly-energy-table\"><tr><th>{period}</th><th>days</th>"
                      "<th>harvested [Wh]</th><th>logic [Wh]</th><th>motor [Wh]</th><th>consumed [Wh]</th>"
-                     "<th>net [Wh]</th></tr>")
+                     "<th>surplus [Wh]</th></tr>")
     for label, r in energy.iterrows():
         parts.append(f"<tr><td>{esc(str(label))}</td>" + ("" if period == "day" else f"<td class=\"num\">{int(r['days'])}</td>")
                      + "".join(f"<td class=\"num\">{r[c]:.4f}</td>" for c in ("harvested_wh", "logic_wh", "motor_wh",
-                                                                              "consumed_wh", "net_wh")) + "</tr>")
+                                                                              "consumed_wh", "surplus_wh")) + "</tr>")
     parts.append("</table></section>")
     section("position-field", "Position over the power field", position_field_figure(ts, field_day), field_caption)
     parts.append("</section>")

@@ -67,7 +67,7 @@ def test_weeks_are_seven_day_blocks_from_the_first_day_and_months_calendar_month
     assert list(monthly.index) == ["2025-06", "2025-07", "2025-08", "2025-09"]
     assert list(monthly["days"]) == [30, 31, 31, 8]
     for agg in (weekly, monthly):  # nothing lost or counted twice
-        for col in ("harvested_wh", "logic_wh", "consumed_wh", "net_wh"):
+        for col in ("harvested_wh", "logic_wh", "consumed_wh", "surplus_wh"):
             assert agg[col].sum() == pytest.approx(daily[col].sum())
     same = report.period_energy_wh(daily, "day")
     assert (same["days"] == 1).all() and list(same.index) == list(daily.index)
