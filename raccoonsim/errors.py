@@ -20,3 +20,20 @@ class ScenarioError(Exception):
     def one_line(self) -> str:
         where = self.source if not self.key else f"{self.source}: {self.key}"
         return f"{where}: {self.message}"
+
+
+def missing_file(path: object, what: str) -> str:
+    """Why ``path`` is not a readable file, for the one line: ``no such <what>``, or a symlink loop."""
+    import os
+
+    text = os.fspath(path) if isinstance(path, (str, os.PathLike)) else str(path)
+    try:
+        os.stat(text)
+    except OSError as exc:
+        import errno
+
+        if exc.errno == errno.ELOOP:
+            return f"no such {what}: the path is a loop of symbolic links"
+    except ValueError:  # a NUL byte in the path
+        return f"no such {what}: not a valid path"
+    return f"no such {what}"

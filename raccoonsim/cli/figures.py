@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from ..config.loading import load_scenario
+from ..config.loading import load_scenario, short_repr
 from ..errors import ScenarioError
 from .app import SET_HELP, app, console
 
@@ -36,13 +36,16 @@ def plot_field(
     if day is None:
         date = first
     else:
+        from ..schema.site import iso_date_time
+
+        text = day.strip()
+        if len(text) != 10:  # a date, not a date-time
+            raise ScenarioError("--day", None, f"expected a date YYYY-MM-DD, got {short_repr(day)}")
         try:
-            date = pd.Timestamp(day)
-            if date.tzinfo is not None or date != date.normalize():
-                raise ValueError
-        except (ValueError, TypeError):
-            raise ScenarioError("--day", None, f"expected a date YYYY-MM-DD, got {day!r}") from None
-        date = date.tz_localize(tz)
+            date = pd.Timestamp(iso_date_time(text)).tz_localize(tz, ambiguous=True)
+        except ValueError as exc:  # not ISO, no such day, a year out of range, a midnight the clocks skip
+            raise ScenarioError("--day", None, f"expected a date YYYY-MM-DD, got {short_repr(day)}: "
+                                               f"{' '.join(str(exc).split())}") from None
     index = int(round((date - first).total_seconds() / 86400.0))
     n_days = int(np.ceil(sc.simulation.duration_days))
     if not 0 <= index < n_days or sc.start_timestamp() != first:

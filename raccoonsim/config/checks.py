@@ -114,6 +114,9 @@ def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
         Empty for a sound scenario.
     """
     bad: list[tuple[str, str]] = []
+    start = sc.start_problem()
+    if start:
+        bad.append(("simulation.start", start))
     if sc.simulation.duration_days * 86400.0 < sc.simulation.step_s:
         bad.append(("simulation.duration_days", f"shorter than one grid step (simulation.step_s = "
                                                 f"{sc.simulation.step_s:g} s)"))

@@ -8,6 +8,8 @@ file (or the command-line flag) and the dotted key path, on one line.
 from __future__ import annotations
 
 import copy
+import os
+import datetime as dt
 import reprlib
 from pathlib import Path
 from typing import Any, get_origin
@@ -18,6 +20,11 @@ from pydantic import BaseModel, ValidationError
 from ..errors import ScenarioError
 from ..schema.scenario import FAULT_KINDS, Scenario, Station, field_model
 from .checks import cross_checks
+
+#: Python refuses to convert integers longer than this between text and int (``sys.get_int_max_str_digits``);
+#: a longer one anywhere in a scenario is refused where it is written.
+MAX_INT_DIGITS = 4300
+_INT_LIMIT = 10 ** MAX_INT_DIGITS
 
 #: Deeper nesting than this is an error (no scenario key is nested more than four deep); it keeps
 #: PyYAML's recursive composer, and everything after it, far from Python's recursion limit.
@@ -40,6 +47,25 @@ class _ScenarioLoader(yaml.SafeLoader):
         finally:
             self._depth -= 1
 
+    def construct_yaml_int(self, node):
+        """PyYAML's integer constructor, refusing an integer of more than :data:`MAX_INT_DIGITS` digits."""
+        try:
+            value = super().construct_yaml_int(node)
+        except ValueError:  # Python's int-str conversion limit
+            value = None
+        if value is None or abs(value) >= _INT_LIMIT:  # hex and octal parse at any length
+            raise yaml.constructor.ConstructorError(None, None, f"an integer of more than {MAX_INT_DIGITS} digits",
+                                                    node.start_mark)
+        return value
+
+    def construct_yaml_timestamp(self, node):
+        """PyYAML's date and date-time constructor, refusing a date that does not exist (2026-02-30)."""
+        try:
+            return super().construct_yaml_timestamp(node)
+        except (ValueError, OverflowError) as exc:
+            raise yaml.constructor.ConstructorError(None, None, f"invalid date {short_repr(node.value)}: {exc}",
+                                                    node.start_mark) from None
+
     def construct_mapping(self, node, deep=False):
         """PyYAML's mapping constructor, refusing a key given twice."""
         if isinstance(node, yaml.MappingNode):
@@ -57,6 +83,10 @@ class _ScenarioLoader(yaml.SafeLoader):
                                                             key_node.start_mark)
                 seen.add(key)
         return super().construct_mapping(node, deep=deep)
+
+
+_ScenarioLoader.add_constructor("tag:yaml.org,2002:int", _ScenarioLoader.construct_yaml_int)
+_ScenarioLoader.add_constructor("tag:yaml.org,2002:timestamp", _ScenarioLoader.construct_yaml_timestamp)
 
 
 def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
@@ -172,7 +202,9 @@ def validation_error(source: str, exc: ValidationError) -> ScenarioError:
     elif err["type"] == "literal_error":
         msg = f"{msg} (got {short_repr(err.get('input'))})"
     elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
-        msg = f"{msg} (got {short_repr(err['input'])})"
+        given = err["input"]
+        given = given.isoformat() if isinstance(given, (dt.date, dt.time)) else given  # a YAML date, as written
+        msg = f"{msg} (got {short_repr(given)})"
     return ScenarioError(source, key, msg)
 
 
@@ -251,7 +283,12 @@ def resolve_path(data: dict[str, Any], key: str, base: Path) -> None:
             node[name] = str(Path(pvlib.__file__).parent / "data" / text[len(PVLIB_DATA_PREFIX):])
             return
         given = Path(text).expanduser()
-        node[name] = str(given if given.is_absolute() else (base / given).resolve())
+        if not given.is_absolute():
+            try:
+                given = (base / given).resolve()
+            except (OSError, RuntimeError):  # a loop of symbolic links: the file check says so
+                given = Path(os.path.abspath(base / given))
+        node[name] = str(given)
 
 
 def check_input_files(sc: Scenario, source: str) -> None:

@@ -16,6 +16,7 @@ import hashlib
 import itertools
 import json
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -237,7 +238,10 @@ def plan_sweep(data: Any, source: str = "<sweep>", base_dir: str | Path = ".", d
     base_dir = Path(base_dir)
     sampled = spec.random is not None
     axes = [_axis(source, k, v, sampled) for k, v in spec.grid.items()]
-    scenario_path = (base_dir / Path(spec.scenario).expanduser()).resolve()
+    try:
+        scenario_path = (base_dir / Path(spec.scenario).expanduser()).resolve()
+    except (OSError, RuntimeError):  # a loop of symbolic links: reading it says so
+        scenario_path = Path(os.path.abspath(base_dir / Path(spec.scenario).expanduser()))
     try:
         base = copy.deepcopy(read_yaml(scenario_path))
     except ScenarioError as exc:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ScenarioError
+from ..errors import ScenarioError, missing_file
 from ..hardware.wire import WireGeometry
 from ..schema.scenario import Canopy, Wire
 
@@ -288,7 +288,7 @@ def raster_from_height_model(chm: HeightModel, params: Canopy, anchor_a_xy_m: tu
 def load_height_model(path: str | Path | None) -> HeightModel:
     """Read ``canopy.path``, or a one-line :class:`ScenarioError` naming it."""
     if not path or not Path(path).is_file():
-        raise ScenarioError(str(path), "canopy.path", "no such canopy height model")
+        raise ScenarioError(str(path), "canopy.path", missing_file(path, "canopy height model"))
     try:
         return read_height_model(path)
     except Exception as exc:  # rasterio and numpy raise many types for a bad file

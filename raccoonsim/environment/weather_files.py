@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 import pvlib
 
-from ..errors import ScenarioError
+from ..errors import ScenarioError, missing_file
 from ..schema.scenario import Scenario
 
 #: the columns of a CSV weather file (``time`` and ``ghi`` required)
@@ -289,7 +289,7 @@ def load_records(sc: Scenario) -> WeatherRecords:
     """The scenario's weather file, or a one-line :class:`ScenarioError` naming ``weather.path``."""
     w = sc.weather
     if not w.path or not Path(w.path).is_file():
-        raise ScenarioError(str(w.path), "weather.path", "no such weather file")
+        raise ScenarioError(str(w.path), "weather.path", missing_file(w.path, "weather file"))
     try:
         return read_weather(w.path, w.format, w.interval_label, w.csv_timezone, w.year)
     except ScenarioError:

@@ -56,10 +56,23 @@ class Scenario(Section):
 
     # ---- derived values used by the engine -------------------------------------------
     def start_timestamp(self) -> pd.Timestamp:
-        """``simulation.start`` as a zone-aware time in ``site.timezone``."""
+        """``simulation.start`` as a zone-aware time in ``site.timezone`` (see :meth:`start_problem`)."""
         ts = pd.Timestamp(self.simulation.start)
         tz = self.site.timezone
-        return ts.tz_localize(tz) if ts.tzinfo is None else ts.tz_convert(tz)
+        # a local time passed twice (daylight saving ends) is the first pass, daylight time;
+        # one the clocks skip raises ValueError (validation refuses it first)
+        return ts.tz_localize(tz, ambiguous=True) if ts.tzinfo is None else ts.tz_convert(tz)
+
+    def start_problem(self) -> str | None:
+        """Why ``simulation.start`` is not one instant at the site (the clocks skip it), or None."""
+        try:
+            self.start_timestamp()
+        except (ValueError, OverflowError) as exc:  # pandas: "... is a nonexistent time ...", or out of its bounds
+            if "nonexistent" in str(exc).lower():
+                return (f"{self.simulation.start!r} does not exist in {self.site.timezone}: the clocks skip it "
+                        "(daylight saving time begins); give a time outside the gap")
+            return f"{self.simulation.start!r} in {self.site.timezone}: {' '.join(str(exc).split())}"
+        return None
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as JSON-ready values (every key, defaults included)."""

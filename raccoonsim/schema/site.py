@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import re
 from typing import Any, Literal
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
@@ -18,6 +20,41 @@ def _iana_zone(v: str) -> str:
         ZoneInfo(v)
     except (ZoneInfoNotFoundError, ValueError, OSError):  # OSError: "America" is a folder of zones
         raise ValueError(f"unknown IANA time zone {v!r}") from None
+    return v
+
+
+#: The years a run may start in: pandas' nanosecond timestamps (1677-2262) and pvlib's solar
+#: position hold, with room for the longest run (``simulation.duration_days`` <= 3660).
+START_YEARS = (1900, 2199)
+#: ISO 8601 as a scenario writes it: ``YYYY-MM-DD``, optionally ``THH:MM[:SS[.f]]`` (``T`` or a
+#: space) and a UTC offset (``Z``, ``+HH:MM``, ``+HHMM``, ``+HH``).
+_ISO = re.compile(r"\d{4}-\d{2}-\d{2}(?:[T ]\d{2}:\d{2}(?::\d{2}(?:\.\d{1,9})?)?(?:Z|[+-]\d{2}(?::?\d{2})?)?)?")
+ISO_FORMS = "YYYY-MM-DD or YYYY-MM-DDTHH:MM[:SS][+HH:MM]"
+
+
+def iso_date_time(v: Any) -> str:
+    """``v`` as an ISO 8601 date or date-time string (a YAML date or date-time becomes its ISO text).
+
+    Only ISO 8601 is read (``01.05.2025`` or ``01/06/2025`` could be either of two days), and only
+    dates from :data:`START_YEARS`; anything else is a ValueError saying what is expected.
+    """
+    if isinstance(v, dt.datetime):
+        v = v.isoformat()
+    elif isinstance(v, dt.date):
+        v = v.isoformat()
+    if not isinstance(v, str):
+        raise ValueError(f"expected a date or date-time ({ISO_FORMS})")
+    text = v.strip()
+    if not _ISO.fullmatch(text):
+        raise ValueError(f"expected an ISO 8601 date or date-time ({ISO_FORMS}); other forms "
+                         "such as 01.05.2025 are ambiguous")
+    try:
+        parsed = dt.datetime.fromisoformat(text.replace(" ", "T", 1))
+    except ValueError as exc:
+        raise ValueError(f"not a date: {exc}") from None
+    lo, hi = START_YEARS
+    if not lo <= parsed.year <= hi:
+        raise ValueError(f"the year must be from {lo} to {hi}")
     return v
 
 
@@ -43,7 +80,10 @@ class Simulation(Section):
     """When, for how long, and on which grid the environment is computed."""
 
     start: str = param("2025-06-01", "local date/time", "the issue: 1 June",
-                       "Start of the run, local time at the site (ISO date or date-time).")
+                       "Start of the run, local time at the site: an ISO 8601 date or date-time "
+                       "(`2025-06-01`, `2025-06-01T06:30`, quoted or not; with a UTC offset it is that instant), "
+                       "in the years 1900 to 2199. A local time the clocks skip (daylight saving begins) is "
+                       "refused; one they pass twice (it ends) is the first of the two, daylight time.")
     duration_days: float = param(28.0, "d", "the issue: a 28-day deployment",
                                  "Simulated duration.", gt=0, le=3660)
     step_s: float = param(60.0, "s", "assumption: a minute resolves moving canopy shade",
@@ -54,13 +94,13 @@ class Simulation(Section):
                                    "Spacing of the wire positions on which the power field is computed.",
                                    gt=0.01, le=10)
 
-    @field_validator("start")
+    @field_validator("start", mode="before")
     @classmethod
     def _parses(cls, v: Any) -> str:
-        v = str(v)
+        v = iso_date_time(v)
         try:
             ts = pd.Timestamp(v)
-        except (ValueError, TypeError):
+        except (ValueError, TypeError, OverflowError):
             raise ValueError(f"cannot parse {v!r} as a date or date-time") from None
         if ts is pd.NaT:
             raise ValueError(f"cannot parse {v!r} as a date or date-time")
