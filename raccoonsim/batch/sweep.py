@@ -28,7 +28,7 @@ from typing import Any
 
 from .cluster import dask_client, run_task
 from ..errors import ScenarioError
-from ..config.sweepfile import Plan, PlannedRun, load_sweep, plan_sweep
+from ..config.sweepfile import DEFAULT_MAX_RUNS, Plan, PlannedRun, load_sweep, plan_sweep
 
 __all__ = ["SweepResult", "consolidate", "execute", "load_sweep", "plan_sweep", "run_sweep"]
 
@@ -213,7 +213,8 @@ def consolidate(plan: Plan, out_dir: str | Path):
 def run_sweep(sweep: str | Path | Plan | dict[str, Any], out_dir: str | Path, client: Any = None,
               scheduler: str | None = None, workers: int | None = None, timeseries: bool = False,
               retry_failed: bool = False, warm_cache: bool = False, days: float | None = None,
-              progress: Callable[[int, int], None] | None = None) -> SweepResult:
+              progress: Callable[[int, int], None] | None = None,
+              max_runs: int = DEFAULT_MAX_RUNS) -> SweepResult:
     """Run a sweep (a file, a mapping as in a file, or a :class:`Plan`) into ``out_dir``.
 
     Parameters
@@ -235,6 +236,8 @@ def run_sweep(sweep: str | Path | Plan | dict[str, Any], out_dir: str | Path, cl
         Override the sweep's days (for a file or a mapping).
     progress : callable, optional
         ``progress(runs_done, runs_total)``.
+    max_runs : int
+        Refuse a sweep (a file or a mapping) of more runs than this, before planning it.
 
     Returns
     -------
@@ -244,15 +247,12 @@ def run_sweep(sweep: str | Path | Plan | dict[str, Any], out_dir: str | Path, cl
     if isinstance(sweep, Plan):
         plan = sweep
     elif isinstance(sweep, dict):
-        plan = plan_sweep(sweep, days=days)
+        plan = plan_sweep(sweep, days=days, max_runs=max_runs)
     else:
-        plan = load_sweep(sweep, days=days)
+        plan = load_sweep(sweep, days=days, max_runs=max_runs)
     out = Path(out_dir)
-    try:
-        (out / ROW_DIR).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:  # a file in the way, no permission: before any cluster starts
-        raise ScenarioError(str(out), None, f"cannot make the output directory: {exc.strerror or exc}") from None
-    if client is None and all(_done(out, r, timeseries, retry_failed) for r in plan.runs):
+    _check_writable(out)  # a file in the way, no permission: said before any cluster starts, nothing made
+    if client is None and out.is_dir() and all(_done(out, r, timeseries, retry_failed) for r in plan.runs):
         table = consolidate(plan, out)
         failed = sum(e is not None for e in table.column("error").to_pylist())
         n = len(plan.runs)
@@ -260,6 +260,33 @@ def run_sweep(sweep: str | Path | Plan | dict[str, Any], out_dir: str | Path, cl
             progress(n, n)
         return SweepResult(out, n, n, 0, failed)
     if client is not None:
+        _make_rows_dir(out)
         return execute(plan, out, client, timeseries, retry_failed, warm_cache, progress)
-    with dask_client(scheduler, workers) as c:
+    with dask_client(scheduler, workers) as c:  # the directory is made only once the cluster answers
+        _make_rows_dir(out)
         return execute(plan, out, c, timeseries, retry_failed, warm_cache, progress)
+
+
+def _check_writable(out: Path) -> None:
+    """Refuse an output directory that could not be made or written, without making anything."""
+    where = out
+    while not where.exists() and where != where.parent:  # the nearest folder that exists
+        if where.is_symlink():  # a dangling link: mkdir would fail on it
+            break
+        where = where.parent
+    problem = None
+    if where.exists() and not where.is_dir():
+        problem = f"{where} is not a directory"
+    elif where.is_dir() and not os.access(where, os.W_OK | os.X_OK):
+        problem = f"no permission to write in {where}"
+    elif not where.exists():
+        problem = f"{where} does not exist" if not where.is_symlink() else f"{where} is a broken link"
+    if problem:
+        raise ScenarioError(str(out), None, f"cannot make the output directory: {problem}")
+
+
+def _make_rows_dir(out: Path) -> None:
+    try:
+        (out / ROW_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(str(out), None, f"cannot make the output directory: {exc.strerror or exc}") from None

@@ -9,6 +9,7 @@ from typing import Any, Optional
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from ..config.sweepfile import DEFAULT_MAX_RUNS
 from ..errors import ScenarioError
 from .app import DAYS_HELP, SCHEDULER_HELP, SET_HELP, WORKERS_HELP, app, console, terminate_as_interrupt
 
@@ -25,12 +26,14 @@ def sweep(
     retry_failed: bool = typer.Option(False, "--retry-failed", help="Run again the runs recorded with an error."),
     warm_cache: bool = typer.Option(False, "--warm-cache", help="Run one run per distinct canopy before the rest "
                                                                "of its runs (its shading table computed once)."),
+    max_runs: int = typer.Option(DEFAULT_MAX_RUNS, "--max-runs", min=1,
+                                 help="Refuse a sweep of more runs than this (counted before any is planned)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> int:
     """Run every combination of a sweep file on Dask; one row per run in DIR/summary.parquet."""
     from ..batch.sweep import load_sweep, run_sweep
 
-    plan = load_sweep(sweep_file, days=days)  # every run's scenario validated before any starts
+    plan = load_sweep(sweep_file, days=days, max_runs=max_runs)  # every run's scenario validated before any starts
     err = console(stderr=True)
     if plan.duplicates:
         err.print(f"note: {plan.duplicates} combinations repeat a run already in the sweep; each runs once")

@@ -98,17 +98,36 @@ class Axis:
     interval: tuple[float, float] | None = None  # a bare {start, stop}: random sampling only
 
 
+#: The most runs a sweep may ask for unless told otherwise (``--max-runs``): the count is
+#: known from the file alone, so a sweep beyond it is refused before any run is validated.
+DEFAULT_MAX_RUNS = 100_000
+
+
+def _range_count(value_range: Range) -> float:
+    """How many values a range gives (a float: a tiny step gives more than any int array holds)."""
+    if value_range.num is not None:
+        return float(value_range.num)
+    with np.errstate(all="ignore"):
+        n = (value_range.stop - value_range.start) / value_range.step
+    return math.floor(n + 1e-9) + 1.0 if math.isfinite(n) else math.inf
+
+
 def _range_values(value_range: Range) -> tuple[float, ...]:
     """The values of a range: ``num`` evenly spaced from start to stop, or start + k step up to stop."""
     if value_range.num is not None:
         values = np.linspace(value_range.start, value_range.stop, value_range.num)
     else:
-        n = math.floor((value_range.stop - value_range.start) / value_range.step + 1e-9) + 1
+        n = int(_range_count(value_range))
         values = value_range.start + value_range.step * np.arange(n)
     return tuple(float(np.round(v, 12)) for v in values)  # 0.1 + 2 * 0.1 is 0.3, not 0.30000000000000004
 
 
-def _axis(source: str, key: str, raw: Any, sampled: bool) -> Axis:
+def _too_many(count: float, max_runs: int, noun: str = "runs") -> str:
+    return (f"{count:,.0f} {noun}" if math.isfinite(count) else f"more {noun} than can be counted") + \
+        f", more than --max-runs {max_runs:,}"
+
+
+def _axis(source: str, key: str, raw: Any, sampled: bool, max_runs: int = DEFAULT_MAX_RUNS) -> Axis:
     where = f"grid.{key}"
     if isinstance(raw, list):
         if not raw:
@@ -133,6 +152,10 @@ def _axis(source: str, key: str, raw: Any, sampled: bool) -> Axis:
         else:
             if r.step is not None and r.stop < r.start:
                 raise ScenarioError(source, where, "stop must not be below start with a step")
+            count = _range_count(r)
+            if count > max_runs:
+                raise ScenarioError(source, f"{where}.step", f"the range gives {_too_many(count, max_runs, 'values')}: "
+                                                             "take a coarser step or raise --max-runs")
             values, interval = _range_values(r), None
     else:
         raise ScenarioError(source, where, "expected a list of values or a range {start, stop, num | step} "
@@ -218,11 +241,19 @@ def _blame(exc: ScenarioError, source: str, params: dict[str, Any], spec: SweepS
     return ScenarioError(f"{source} (run {shown})", exc.key, exc.message)
 
 
-def plan_sweep(data: Any, source: str = "<sweep>", base_dir: str | Path = ".", days: float | None = None) -> Plan:
+def count_runs(spec: SweepSpec, axes: list[Axis]) -> int:
+    """The runs a sweep asks for (combinations times replicates, repeats included), without listing them."""
+    combinations = spec.random if spec.random is not None else math.prod(len(a.values) for a in axes)
+    return combinations * spec.replicates
+
+
+def plan_sweep(data: Any, source: str = "<sweep>", base_dir: str | Path = ".", days: float | None = None,
+               max_runs: int = DEFAULT_MAX_RUNS) -> Plan:
     """Validate a sweep (a mapping as in a sweep file) and every run's scenario; no run starts.
 
     ``base_dir`` is where relative paths (``scenario``, path-valued axes) resolve; ``days``
-    overrides the file's ``days:``.
+    overrides the file's ``days:``. A sweep of more than ``max_runs`` runs is refused first,
+    from its count alone (:func:`count_runs`), before any scenario is built.
     """
     if not isinstance(data, dict):
         raise ScenarioError(source, None, "a sweep file must be a YAML mapping (scenario, grid, ...)")
@@ -237,7 +268,14 @@ def plan_sweep(data: Any, source: str = "<sweep>", base_dir: str | Path = ".", d
                                             "(the scenario's own seed is set with grid: {seed: [...]})")
     base_dir = Path(base_dir)
     sampled = spec.random is not None
-    axes = [_axis(source, k, v, sampled) for k, v in spec.grid.items()]
+    axes = [_axis(source, k, v, sampled, max_runs) for k, v in spec.grid.items()]
+    total = count_runs(spec, axes)
+    if total > max_runs:
+        shape = (f"random: {spec.random:,}" if spec.random is not None else
+                 " x ".join(f"{len(a.values):,}" for a in axes) or "1") + \
+            (f", replicates: {spec.replicates:,}" if spec.replicates > 1 else "")
+        raise ScenarioError(source, None, f"the sweep asks for {_too_many(total, max_runs)} ({shape}): "
+                                          "narrow it or raise --max-runs")
     try:
         scenario_path = (base_dir / Path(spec.scenario).expanduser()).resolve()
     except (OSError, RuntimeError):  # a loop of symbolic links: reading it says so
@@ -288,8 +326,9 @@ def plan_sweep(data: Any, source: str = "<sweep>", base_dir: str | Path = ".", d
     return Plan(source, scenario_path, spec, runs, duplicates)
 
 
-def load_sweep(path: str | Path, days: float | None = None) -> Plan:
+def load_sweep(path: str | Path, days: float | None = None, max_runs: int = DEFAULT_MAX_RUNS) -> Plan:
     """Read and validate a sweep file and every run it asks for (see :func:`plan_sweep`)."""
     path = Path(path)
     data = read_yaml(path)
-    return plan_sweep(data, source=str(path), base_dir=path.resolve().parent, days=days)
+    return plan_sweep(data, source=str(path), base_dir=path.resolve().parent, days=days,
+                      max_runs=max_runs)
