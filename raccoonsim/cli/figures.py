@@ -83,8 +83,17 @@ def plot_control(
     ev_path = run_dir / "events.parquet"
     if not ev_path.is_file():
         raise ScenarioError(str(run_dir), None, "not a run directory (no events.parquet)")
-    sc = scenario_from_dict(read_metadata(ev_path)["scenario"], source=str(ev_path))
-    moves = moves_from_events(pd.read_parquet(ev_path))
+    try:
+        scenario = read_metadata(ev_path)["scenario"]
+        events = pd.read_parquet(ev_path)
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+        why = "no raccoonsim metadata" if isinstance(exc, KeyError) else " ".join(str(exc).split())[:160]
+        raise ScenarioError(str(ev_path), None, f"not a readable run's events file: {why}") from None
+    sc = scenario_from_dict(scenario, source=str(ev_path))
+    try:
+        moves = moves_from_events(events)
+    except ScenarioError as exc:
+        raise ScenarioError(str(ev_path), None, exc.message) from None
     if move > len(moves):
         raise ScenarioError("--move", None, f"the run made {len(moves)} moves; there is no move {move}")
     t0, x0, x1 = moves[move - 1]

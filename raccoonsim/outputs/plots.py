@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from ..environment.field import DayField
+from ..errors import ScenarioError
 
 
 def draw_field_track(fig, ax, field_day: DayField, ts: pd.DataFrame) -> np.ndarray:
@@ -125,8 +126,7 @@ def field_png(field_day: DayField, path: Path, title: str, start_m: float | None
     ax.set_xlabel(f"local time [h] ({field_day.times.tz}), {field_day.times[0]:%Y-%m-%d}")
     ax.set_ylabel("power [W]")
     ax.legend(loc="upper left")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
 
 
@@ -136,8 +136,11 @@ def moves_from_events(events: pd.DataFrame) -> list[tuple[float, float, float]]:
     Each decision row records where the robot was; a change of position between two rows is
     a move that began at the earlier row's time.
     """
-    pos = events["position_m"].to_numpy(dtype=float)
-    t = events["t_s"].to_numpy(dtype=float)
+    try:
+        pos = events["position_m"].to_numpy(dtype=float)
+        t = events["t_s"].to_numpy(dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ScenarioError("events", None, f"not a run's events table (column {exc} missing or not numeric)") from None
     out = []
     for i in range(len(pos) - 1):
         if np.isfinite(pos[i]) and np.isfinite(pos[i + 1]) and abs(pos[i + 1] - pos[i]) > 1e-9:
@@ -175,6 +178,21 @@ def control_png(trace, setpoint_m_s: float, path: Path, title: str) -> Path:
     axes[2, 0].set_xlabel(f"time since the move began [s]  (energy {trace.total_energy_j:.1f} J, "
                           f"{trace.duration_s:.1f} s)")
     axes[2, 1].set_xlabel("time [s]")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> None:
+    """Save ``fig`` to ``path`` and close it; a path that cannot be written is a :class:`ScenarioError`."""
+    import matplotlib.pyplot as plt
+
+    try:
+        if Path(path).is_dir():  # matplotlib would write DIR/.png
+            raise ScenarioError(str(path), None, "is a directory: --out names the PNG file")
+        fig.savefig(path, dpi=dpi)
+    except OSError as exc:  # a directory, no permission, no such folder
+        raise ScenarioError(str(path), None, f"cannot write the figure: {exc.strerror or exc}") from None
+    except ValueError as exc:  # an extension matplotlib has no format for
+        raise ScenarioError(str(path), None, f"cannot write the figure: {' '.join(str(exc).split())}") from None
+    finally:
+        plt.close(fig)

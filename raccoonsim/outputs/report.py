@@ -387,7 +387,16 @@ def write_report(run_dir: Path, out: Path | None = None, field: bool = True) -> 
     except (KeyError, TypeError, ValueError):
         pass
     field_day, note = recreate_first_day_field(summary) if field else (None, FieldNote(False, "not requested"))
-    page = render_html(ts, events, summary, field_day, note, step_s=step_s)
+    try:
+        page = render_html(ts, events, summary, field_day, note, step_s=step_s)
+    except (KeyError, TypeError, ValueError) as exc:  # readable files that are not a run's outputs
+        raise ScenarioError(str(run_dir), None, f"not a run's outputs: {type(exc).__name__}: "
+                                                f"{' '.join(str(exc).split())[:120]}") from None
     path = Path(out) if out is not None else run_dir / "report.html"
-    path.write_text(page, encoding="utf-8")
+    if path.is_dir():
+        raise ScenarioError(str(path), None, "is a directory: --out names the HTML file")
+    try:
+        path.write_text(page, encoding="utf-8")
+    except OSError as exc:  # no permission, no such folder
+        raise ScenarioError(str(path), None, f"cannot write the report: {exc.strerror or exc}") from None
     return path
