@@ -1,9 +1,20 @@
-"""Where the project's computed tables are cached (shading, sky view, P&O characteristics)."""
+"""Where the project's computed tables are cached (shading, sky view, P&O characteristics), and how.
+
+Each cache file is an ``.npz`` holding its arrays and the SHA-256 of their content
+(:data:`CHECKSUM_KEY`), written atomically by :func:`save_npz`; :func:`load_npz` verifies the
+checksum, and a file that is damaged, edited or from an older raccoonsim is discarded with one
+line on stderr naming it, and computed again.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import os
+import sys
+import tempfile
 from pathlib import Path
+from typing import Any
 
 
 def cache_dir() -> Path | None:
@@ -14,3 +25,77 @@ def cache_dir() -> Path | None:
     import platformdirs
 
     return Path(platformdirs.user_cache_dir("raccoonsim", appauthor=False))
+
+
+#: The name, inside each cache file, of the checksum of the arrays it holds.
+CHECKSUM_KEY = "content_sha256"
+
+
+def content_checksum(arrays: dict[str, Any]) -> str:
+    """SHA-256 of named arrays: their names, dtypes, shapes and bytes (in name order)."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def save_npz(path: Path, **arrays: Any) -> bool:
+    """Write ``arrays`` and their :func:`content_checksum` to the ``.npz`` file ``path``, atomically
+    (a temporary file, then a rename); returns False if the cache cannot be written."""
+    import numpy as np
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem.split('-')[0]}-", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays, **{CHECKSUM_KEY: np.array(content_checksum(arrays))})
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+    except OSError:  # a read-only or full cache is only a lost speed-up
+        return False
+    return True
+
+
+def load_npz(path: Path, names: tuple[str, ...]) -> dict[str, Any] | None:
+    """The arrays ``names`` of the cache file ``path`` if it holds them and their checksum matches.
+
+    None if there is no file; None too, after one line on stderr naming the file, if it is
+    damaged, lacks an array or its checksum, or its content does not match the checksum (then
+    the file is removed, and the caller computes the entry again and saves it anew).
+    """
+    import numpy as np
+
+    if not path.is_file():
+        return None
+    problem = None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [n for n in (*names, CHECKSUM_KEY) if n not in z.files]
+            if missing:
+                problem = f"lacks {', '.join(missing)} (written by an older raccoonsim?)"
+            else:
+                arrays = {n: z[n] for n in names}
+                if str(z[CHECKSUM_KEY]) != content_checksum(arrays):
+                    problem = "does not match its checksum (damaged or edited)"
+    except Exception as exc:  # noqa: BLE001 - any unreadable file: not a zip, truncated, pickled objects
+        problem = f"is damaged ({type(exc).__name__})"
+    if problem is None:
+        return arrays
+    discard(path, problem)
+    return None
+
+
+def discard(path: Path, problem: str) -> None:
+    """Say on one line that the cache file ``path`` is unusable and why, and remove it."""
+    sys.stderr.write(f"warning: cache file {path} {problem}: discarded, computing it again\n")
+    sys.stderr.flush()
+    with contextlib.suppress(OSError):
+        path.unlink()

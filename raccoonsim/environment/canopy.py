@@ -43,15 +43,13 @@ Cache
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ..cache import cache_dir
+from ..cache import cache_dir, discard, load_npz, save_npz
 from ..hardware.wire import WireGeometry
 from ..schema.scenario import Canopy, Wire
 from .canopy_raster import (CanopyRaster, HeightModel, canopy_for_scenario, check_wire_on_raster,  # noqa: F401
@@ -358,22 +356,16 @@ def sky_view_cached(raster: CanopyRaster | None, points_xyz: np.ndarray) -> SkyV
     if raster is None or where is None:
         return sky_view(raster, points_xyz)
     path = where / f"skyview-{table_key(raster, points_xyz, 0.0, 0.0)}.npz"
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            view = SkyView(hemisphere_t=z["hemisphere_t"], horizon_t=z["horizon_t"])
-        if view.hemisphere_t.shape[1] == view.horizon_t.shape[1] == np.asarray(points_xyz).shape[0]:
+    z = load_npz(path, ("hemisphere_t", "horizon_t"))  # None: absent, or damaged (said, and removed)
+    if z is not None:
+        view = SkyView(hemisphere_t=z["hemisphere_t"], horizon_t=z["horizon_t"])
+        n = np.asarray(points_xyz).shape[0]
+        if view.hemisphere_t.ndim == view.horizon_t.ndim == 2 and \
+                view.hemisphere_t.shape[1] == view.horizon_t.shape[1] == n:
             return view
-    except Exception:  # absent or damaged: compute it
-        pass
+        discard(path, "holds arrays of the wrong shape")
     view = sky_view(raster, points_xyz)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".skyview-", suffix=".npz")
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, hemisphere_t=view.hemisphere_t, horizon_t=view.horizon_t)
-        os.replace(tmp, path)
-    except OSError:
-        pass
+    save_npz(path, hemisphere_t=view.hemisphere_t, horizon_t=view.horizon_t)
     return view
 
 
@@ -421,14 +413,14 @@ class ShadingTable:
 
     def _merge_cache(self) -> int:
         """Take the bins the cache file holds and this table lacks; returns how many."""
-        if self.cache_path is None or not self.cache_path.is_file():
+        if self.cache_path is None:
             return 0
-        try:
-            with np.load(self.cache_path, allow_pickle=False) as z:
-                table, done = z["table"], z["done"]
-        except Exception:  # a damaged cache file is only a lost speed-up
+        z = load_npz(self.cache_path, ("table", "done"))  # None: absent, or damaged (said, and removed)
+        if z is None:
             return 0
-        if table.shape != self._table.shape or done.shape != self._done.shape:
+        table, done = z["table"], z["done"]
+        if table.shape != self._table.shape or done.shape != self._done.shape or done.dtype != bool:
+            discard(self.cache_path, "holds a table of the wrong shape")
             return 0
         new = done & ~self._done
         self._table[new] = table[new]
@@ -439,15 +431,9 @@ class ShadingTable:
         """Write the computed bins to the cache file if any are new; returns whether it wrote."""
         if self.cache_path is None or not self._dirty:
             return False
-        try:
-            self.cache_path.parent.mkdir(parents=True, exist_ok=True)
-            self._merge_cache()  # keep what a concurrent run saved meanwhile
-            fd, tmp = tempfile.mkstemp(dir=self.cache_path.parent, prefix=".shading-", suffix=".npz")
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, table=self._table, done=self._done)
-            os.replace(tmp, self.cache_path)
-        except OSError:  # a read-only or full cache is only a lost speed-up
-            return False
+        self._merge_cache()  # keep what a concurrent run saved meanwhile
+        if not save_npz(self.cache_path, table=self._table, done=self._done):
+            return False  # a read-only or full cache is only a lost speed-up
         self._dirty = False
         return True
 

@@ -30,14 +30,12 @@ import functools
 import hashlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 import pvlib
 
-from ..cache import cache_dir
+from ..cache import cache_dir, discard, load_npz, save_npz
 from .iv_curve import (DARK_W_M2, STC_C, STC_W_M2, current_scale, iv_curve, max_power_point, open_circuit_voltage_v,
                        single_diode_params)
 
@@ -303,25 +301,17 @@ def po_characteristics_cached(module: str, peak_power_w: float, step_v: float, p
                       PO_ALGORITHM_VERSION])
     where = cache_dir()
     path = where / f"po-{hashlib.sha256(key.encode()).hexdigest()[:32]}.npz" if where is not None else None
-    if path is not None and path.is_file():
+    names = ("irradiance_w_m2", "tracking_efficiency", "settling_s", "settling_by_step_s", "efficiency_by_phase",
+             "v_start_v", "step_v", "period_s", "band")
+    z = load_npz(path, names) if path is not None else None  # None: absent, or damaged (said, and removed)
+    if z is not None:
         try:
-            with np.load(path, allow_pickle=False) as z:
-                return PoCharacteristics(z["irradiance_w_m2"], z["tracking_efficiency"], float(z["settling_s"]),
-                                         z["settling_by_step_s"], z["efficiency_by_phase"], z["v_start_v"],
-                                         float(z["step_v"]), float(z["period_s"]), float(z["band"]))
-        except Exception:  # a damaged cache file is only a lost speed-up
-            pass
+            return PoCharacteristics(z["irradiance_w_m2"], z["tracking_efficiency"], float(z["settling_s"]),
+                                     z["settling_by_step_s"], z["efficiency_by_phase"], z["v_start_v"],
+                                     float(z["step_v"]), float(z["period_s"]), float(z["band"]))
+        except (TypeError, ValueError):  # a checksummed file of the wrong shapes
+            discard(path, "holds arrays of the wrong shape")
     characteristics = po_characteristics(module, peak_power_w, step_v, period_s, levels, cell_temp_c)
     if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".po-", suffix=".npz")
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, irradiance_w_m2=characteristics.irradiance_w_m2, tracking_efficiency=characteristics.tracking_efficiency,
-                         settling_s=characteristics.settling_s, settling_by_step_s=characteristics.settling_by_step_s,
-                         efficiency_by_phase=characteristics.efficiency_by_phase, v_start_v=characteristics.v_start_v, step_v=characteristics.step_v,
-                         period_s=characteristics.period_s, band=characteristics.band)
-            os.replace(tmp, path)
-        except OSError:
-            pass
+        save_npz(path, **{n: getattr(characteristics, n) for n in names})
     return characteristics

@@ -76,3 +76,14 @@ def test_an_unusable_out_dir_is_refused_before_the_cluster(tmp_path, capsys, mak
     argv = ["sweep", str(sweep), "--out", str(out), "-q", "--scheduler", "tcp://127.0.0.1:9"]
     assert main(argv) == 2
     one_line_error(capsys.readouterr().err, "cannot make the output directory", "not a directory")
+
+
+def test_pid_ki_zero_is_refused_before_any_run_as_the_docs_say(tmp_path, capsys):
+    sweep = _write(tmp_path, "grid:\n  robot.pid_ki: [0, 4]\ndays: 1\n")
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "-q"]) == 2
+    one_line_error(capsys.readouterr().err, str(sweep), "grid.robot.pid_ki", "integral action")
+    assert not (tmp_path / "out").exists()
+    doc = (DEFAULT.parents[1] / "docs" / "sweeps.md").read_text(encoding="utf-8")
+    assert "`robot.pid_ki: 0` validates" not in doc
+    assert "`robot.pid_ki: 0`, for one, is refused" in doc
+    assert "--max-runs" in doc
