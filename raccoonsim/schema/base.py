@@ -2,12 +2,14 @@
 
 :class:`Section` forbids unknown keys, freezes the values, validates the defaults, refuses
 NaN and infinity, and refuses booleans anywhere (YAML reads ``yes``, ``on`` and ``true`` as
-booleans, which pydantic would take for 1). :func:`param` is a field that records its unit
-and the source of its default, for ``docs/scenario.md``.
+booleans, which pydantic would take for 1); a YAML date or date-time becomes its ISO text.
+:func:`param` is a field that records its unit and the source of its default, for
+``docs/scenario.md``.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 from typing import Any
 
 import numpy as np
@@ -62,4 +64,6 @@ class Section(BaseModel):
         if holds_bool(v):
             raise ValueError("a boolean is not a valid value (YAML reads true/false, yes/no and on/off "
                              "as booleans)")
+        if isinstance(v, dt.date):  # YAML reads 2025-06-01 as a date: a key taking text takes its ISO text
+            return v.isoformat()
         return v

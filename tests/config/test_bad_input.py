@@ -131,3 +131,10 @@ def test_a_sweeps_scenario_in_a_symlink_loop_is_one_line(tmp_path, capsys):
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "-q"]) == 2
     one_line_error(capsys.readouterr().err, "scenario")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_yaml_date_in_a_text_key_is_its_iso_text(tmp_path, capsys):
+    path = _scenario(tmp_path, "name: 2025-06-01\n")
+    assert load_scenario(path).name == "2025-06-01"
+    assert main(["validate", DEFAULT, "--set", "battery.capacity_ah=2025-06-01"]) == 2
+    one_line_error(capsys.readouterr().err, "battery.capacity_ah", "'2025-06-01'")
