@@ -7,6 +7,7 @@ them as one :class:`raccoonsim.errors.ScenarioError`.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -85,11 +86,17 @@ def _speed_loop_problem(sc: Scenario) -> tuple[str, str] | None:
 MAX_PO_STEPS = 2000
 
 
+@functools.lru_cache(maxsize=256)
+def _open_circuit_v(module: str, peak_power_w: float) -> float:
+    """The panel's open-circuit voltage at STC [V] (memoised: a sweep validates many runs of one panel)."""
+    return float(iv_curve(module, 1000.0, 25.0, peak_power_w).v_oc_v)
+
+
 def _po_step_problem(sc: Scenario, simulate: bool = True) -> str | None:
     """A P&O step the simulation can take: not too fine for the curve, not so coarse it never settles."""
     if sc.mppt.model != "perturb_observe":
         return None
-    voc = iv_curve(sc.panel.cec_module, 1000.0, 25.0, sc.panel.peak_power_w).v_oc_v
+    voc = _open_circuit_v(sc.panel.cec_module, sc.panel.peak_power_w)
     if voc / sc.mppt.po_step_v > MAX_PO_STEPS:
         return (f"{sc.mppt.po_step_v:g} V is finer than 1/{MAX_PO_STEPS} of the panel's open-circuit voltage "
                 f"({voc:.3g} V, panel.cec_module): give at least {voc / MAX_PO_STEPS:.3g} V")

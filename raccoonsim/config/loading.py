@@ -151,8 +151,8 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
         last = depth == len(parts) - 1
         where = ".".join(parts[:depth + 1])
         if isinstance(node, list):  # an entry of a list section, by index
-            if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError("--set", key, f"{'.'.join(parts[:depth])} has no entry {part!r} "
+            if not part.isdigit() or len(part) > 18 or int(part) >= len(node):  # no int() of 5000 digits
+                raise ScenarioError("--set", key, f"{'.'.join(parts[:depth])} has no entry {short_repr(part)} "
                                                   f"(entries 0 to {len(node) - 1})" if node else
                                     f"{'.'.join(parts[:depth])} is empty")
             if last:

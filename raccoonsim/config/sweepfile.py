@@ -12,6 +12,7 @@ silently failed run. A run's id is the content hash of its resolved scenario
 from __future__ import annotations
 
 import copy
+import datetime as dt
 import hashlib
 import itertools
 import json
@@ -132,7 +133,8 @@ def _axis(source: str, key: str, raw: Any, sampled: bool, max_runs: int = DEFAUL
     if isinstance(raw, list):
         if not raw:
             raise ScenarioError(source, where, "an empty list of values")
-        values: tuple[Any, ...] = tuple(raw)
+        # a YAML date is its ISO text, as in a scenario (and in the summary table's column)
+        values: tuple[Any, ...] = tuple(v.isoformat() if isinstance(v, dt.date) else v for v in raw)
         interval = None
     elif isinstance(raw, dict):
         try:

@@ -87,3 +87,10 @@ def test_pid_ki_zero_is_refused_before_any_run_as_the_docs_say(tmp_path, capsys)
     assert "`robot.pid_ki: 0` validates" not in doc
     assert "`robot.pid_ki: 0`, for one, is refused" in doc
     assert "--max-runs" in doc
+
+
+def test_an_axis_of_unquoted_dates_is_planned_as_their_iso_text(tmp_path):
+    plan = plan_sweep({"scenario": str(DEFAULT), "grid": {"simulation.start": [
+        __import__("datetime").date(2025, 6, 1), "2025-07-01"]}})
+    assert [r.params["simulation.start"] for r in plan.runs] == ["2025-06-01", "2025-07-01"]
+    assert [r.scenario["simulation"]["start"] for r in plan.runs] == ["2025-06-01", "2025-07-01"]

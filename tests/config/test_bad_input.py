@@ -138,3 +138,8 @@ def test_a_yaml_date_in_a_text_key_is_its_iso_text(tmp_path, capsys):
     assert load_scenario(path).name == "2025-06-01"
     assert main(["validate", DEFAULT, "--set", "battery.capacity_ah=2025-06-01"]) == 2
     one_line_error(capsys.readouterr().err, "battery.capacity_ah", "'2025-06-01'")
+
+
+def test_a_list_index_of_over_4300_digits_is_one_line(capsys):
+    assert main(["validate", "scenarios/faults-week.yaml", "--set", f"faults.{'1' * 5000}.duration_h=1"]) == 2
+    one_line_error(capsys.readouterr().err, "--set", "has no entry")
