@@ -2,8 +2,8 @@
 
 Each cache file is an ``.npz`` holding its arrays and the SHA-256 of their content
 (:data:`CHECKSUM_KEY`), written atomically by :func:`save_npz`; :func:`load_npz` verifies the
-checksum, and a file that is damaged, edited or from an older raccoonsim is discarded with one
-line on stderr naming it, and computed again.
+checksum, and a file that is damaged or edited is discarded with one line on stderr naming it,
+and computed again (one from an older raccoonsim, without a checksum, is computed again silently).
 """
 
 from __future__ import annotations
@@ -67,9 +67,10 @@ def save_npz(path: Path, **arrays: Any) -> bool:
 def load_npz(path: Path, names: tuple[str, ...]) -> dict[str, Any] | None:
     """The arrays ``names`` of the cache file ``path`` if it holds them and their checksum matches.
 
-    None if there is no file; None too, after one line on stderr naming the file, if it is
-    damaged, lacks an array or its checksum, or its content does not match the checksum (then
-    the file is removed, and the caller computes the entry again and saves it anew).
+    None if there is no file, or one without a checksum (an older raccoonsim's: the caller
+    computes the entry again and saves it over the file); None too, after one line on stderr
+    naming the file, if it is damaged, lacks an array, or its content does not match the
+    checksum (then the file is removed, and the caller computes the entry again).
     """
     import numpy as np
 
@@ -78,9 +79,11 @@ def load_npz(path: Path, names: tuple[str, ...]) -> dict[str, Any] | None:
     problem = None
     try:
         with np.load(path, allow_pickle=False) as z:
-            missing = [n for n in (*names, CHECKSUM_KEY) if n not in z.files]
+            missing = [n for n in names if n not in z.files]
+            if CHECKSUM_KEY not in z.files:  # written by an older raccoonsim: not wrong, only unverifiable
+                return None  # computed again, and saved with its checksum over this file
             if missing:
-                problem = f"lacks {', '.join(missing)} (written by an older raccoonsim?)"
+                problem = f"lacks {', '.join(missing)}"
             else:
                 arrays = {n: z[n] for n in names}
                 if str(z[CHECKSUM_KEY]) != content_checksum(arrays):

@@ -99,11 +99,12 @@ def test_a_cache_file_without_a_checksum_is_recomputed(tmp_path, monkeypatch, ca
     t = cm.ShadingTable.cached(raster, PTS)
     want = t.lookup(AZ, EL)
     np.savez(t.cache_path, table=np.ones_like(t._table), done=np.ones(t._done.shape, dtype=bool))
-    bad = cm.ShadingTable.cached(raster, PTS)
-    err = capsys.readouterr().err
-    assert str(t.cache_path) in err and len(err.strip().splitlines()) == 1
+    bad = cm.ShadingTable.cached(raster, PTS)  # an older raccoonsim's file: unverified, so not used
+    assert capsys.readouterr().err == ""
     assert bad.bins_loaded == 0
     np.testing.assert_array_equal(bad.lookup(AZ, EL), want)
+    assert bad.save()  # saved over it, with a checksum
+    assert cm.ShadingTable.cached(raster, PTS).bins_loaded == bad.bins_computed
 
 
 def test_a_run_with_a_tampered_shading_cache_gives_the_sound_result(tmp_path, monkeypatch, capsys):
