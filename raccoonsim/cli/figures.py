@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from ..config.loading import load_scenario
+from ..config.loading import load_scenario, short_repr
 from ..errors import ScenarioError
 from . import defaults
 from .app import SET_HELP, app, console
@@ -37,13 +37,16 @@ def plot_field(
     if day is None:
         date = first
     else:
+        from ..schema.site import iso_date_time
+
+        text = day.strip()
+        if len(text) != 10:  # a date, not a date-time
+            raise ScenarioError("--day", None, f"expected a date YYYY-MM-DD, got {short_repr(day)}")
         try:
-            date = pd.Timestamp(day)
-            if date.tzinfo is not None or date != date.normalize():
-                raise ValueError
-        except (ValueError, TypeError):
-            raise ScenarioError("--day", None, f"expected a date YYYY-MM-DD, got {day!r}") from None
-        date = date.tz_localize(tz)
+            date = pd.Timestamp(iso_date_time(text)).tz_localize(tz, ambiguous=True)
+        except ValueError as exc:  # not ISO, no such day, a year out of range, a midnight the clocks skip
+            raise ScenarioError("--day", None, f"expected a date YYYY-MM-DD, got {short_repr(day)}: "
+                                               f"{' '.join(str(exc).split())}") from None
     index = int(round((date - first).total_seconds() / 86400.0))
     n_days = int(np.ceil(sc.simulation.duration_days))
     if not 0 <= index < n_days or sc.start_timestamp() != first:
@@ -83,8 +86,17 @@ def plot_control(
     ev_path = run_dir / "events.parquet"
     if not ev_path.is_file():
         raise ScenarioError(str(run_dir), None, "not a run directory (no events.parquet)")
-    sc = scenario_from_dict(read_metadata(ev_path)["scenario"], source=str(ev_path))
-    moves = moves_from_events(pd.read_parquet(ev_path))
+    try:
+        scenario = read_metadata(ev_path)["scenario"]
+        events = pd.read_parquet(ev_path)
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+        why = "no raccoonsim metadata" if isinstance(exc, KeyError) else " ".join(str(exc).split())[:160]
+        raise ScenarioError(str(ev_path), None, f"not a readable run's events file: {why}") from None
+    sc = scenario_from_dict(scenario, source=str(ev_path))
+    try:
+        moves = moves_from_events(events)
+    except ScenarioError as exc:
+        raise ScenarioError(str(ev_path), None, exc.message) from None
     if move > len(moves):
         raise ScenarioError("--move", None, f"the run made {len(moves)} moves; there is no move {move}")
     t0, x0, x1 = moves[move - 1]

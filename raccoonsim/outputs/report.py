@@ -582,13 +582,22 @@ def write_report(run_dir: Path, out: Path | None = None, field: bool = True,
         pass
     tell("field")
     field_day, note = recreate_first_day_field(summary) if field else (None, FieldNote(False, "not requested"))
-    page = render_html(ts, events, summary, field_day, note, step_s=step_s, progress=tell)
+    try:
+        page = render_html(ts, events, summary, field_day, note, step_s=step_s, progress=tell)
+    except (KeyError, TypeError, ValueError) as exc:  # readable files that are not a run's outputs
+        raise ScenarioError(str(run_dir), None, f"not a run's outputs: {type(exc).__name__}: "
+                                                f"{' '.join(str(exc).split())[:120]}") from None
     tell("writing")
     path = Path(out) if out is not None else run_dir / "report.html"
+    if path.is_dir():
+        raise ScenarioError(str(path), None, "is a directory: --out names the HTML file")
     from .rundir import claim_if_run_dir
 
-    claim_if_run_dir(path)  # written into a run directory: the run's, replaced with it
-    path.write_text(page, encoding="utf-8")
+    try:
+        claim_if_run_dir(path)  # written into a run directory: the run's, replaced with it
+        path.write_text(page, encoding="utf-8")
+    except OSError as exc:  # no permission, no such folder
+        raise ScenarioError(str(path), None, f"cannot write the report: {exc.strerror or exc}") from None
     if progress is not None:
         progress(len(names), len(names), "done")
     return path
