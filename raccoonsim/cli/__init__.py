@@ -46,8 +46,14 @@ def _root(version: bool = typer.Option(False, "--version", help="Print the versi
 #: what ``--help`` shows for an option's value (by option), instead of typer's ``<float>``
 METAVARS = {"--set": "KEY=VALUE", "--out": "PATH", "--days": "N", "--min-soc": "F", "--policies": "A,B,...",
             "--vary": "KEY", "--range": "LO,HI", "--tol": "T", "--scheduler": "ADDRESS", "--workers": "N",
-            "--move": "N", "--day": "YYYY-MM-DD", "--json": "", "--junit": "FILE"}
+            "--move": "N", "--day": "YYYY-MM-DD", "--json": "", "--junit": "FILE", "--max-runs": "N"}
 _TYPE_METAVARS = {"float": "NUMBER", "integer": "N", "int": "N", "text": "TEXT", "str": "TEXT", "path": "PATH"}
+
+
+def _type_name(param) -> str:
+    """The click type's name of an option (``float``, ``integer``, ...), whichever attribute holds it."""
+    kind = getattr(param, "type", None) or getattr(param, "bare_type", None)
+    return getattr(kind, "name", "") or getattr(kind, "__name__", "")
 
 
 def _readable_metavars(cmd) -> None:
@@ -64,7 +70,7 @@ def _readable_metavars(cmd) -> None:
                 param.metavar = ""
                 continue
             long = next((o for o in param.opts if o.startswith("--")), "")
-            meta = METAVARS.get(long) or _TYPE_METAVARS.get(getattr(param.type, "name", ""), "VALUE")
+            meta = METAVARS.get(long) or _TYPE_METAVARS.get(_type_name(param).lower(), "VALUE")
             param.metavar = meta + ("..." if param.nargs != 1 else "")
     if hasattr(cmd, "get_help_option"):  # --help is a flag too (made once per command, then kept)
         ctx = cmd.context_class(cmd, info_name=cmd.name)
