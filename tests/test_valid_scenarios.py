@@ -12,7 +12,7 @@ raccoonsim" (exit 3) and fails the test.
 
 The draws that only change how long a run takes are bounded so that a case takes about a
 second: the grid step is at least 10 s, the field at most 1.5 million values a day, the
-synthetic canopy's cells at least 0.25 m. ``derandomize=True``: CI sees the same cases every
+synthetic canopy's cells at least 0.25 m. ``derandomize=True``: CI sees the same 200 cases every
 time; ``RACCOONSIM_VALID_CASES=N`` runs N of them (with a fresh random seed if
 ``RACCOONSIM_VALID_SEED`` is set), by hand.
 """
@@ -38,7 +38,7 @@ from raccoonsim.schema.scenario import FAULT_KINDS, Scenario, field_model
 
 DEFAULT = Path(__file__).resolve().parents[1] / "scenarios" / "crystal-cove-28d.yaml"
 
-N_CASES = int(os.environ.get("RACCOONSIM_VALID_CASES", "60"))
+N_CASES = int(os.environ.get("RACCOONSIM_VALID_CASES", "200"))
 SEED = os.environ.get("RACCOONSIM_VALID_SEED")
 LOG = os.environ.get("RACCOONSIM_VALID_LOG")  # a file each drawn case is appended to, before it runs
 
