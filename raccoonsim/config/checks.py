@@ -8,6 +8,7 @@ them as one :class:`raccoonsim.errors.ScenarioError`.
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -109,6 +110,36 @@ def _po_step_problem(sc: Scenario, simulate: bool = True) -> str | None:
     return None
 
 
+#: the most transitions a day's plan (oracle, shade_map) may weigh: K epochs x n^2 position pairs
+#: (the defaults: 288 x 31^2 = 0.28 million; this is about a thousand times that)
+MAX_PLAN_TRANSITIONS = 3e8
+#: the most plan positions: the plan holds n x n matrices of move costs and durations
+MAX_PLAN_POSITIONS = 2001
+
+
+def _plan_size_problem(sc: Scenario) -> tuple[str, str] | None:
+    """A day's plan by dynamic programming (:func:`raccoonsim.control.planning.plan_day`) costs
+    K n^2 transitions and n x n matrices for n positions and K epochs a day: bound both, naming
+    the step that sets them, before a run that would exhaust the memory or never end."""
+    kind = sc.policy.kind
+    if kind not in ("oracle", "shade_map"):
+        return None
+    key = "policy.oracle_position_step_m" if kind == "oracle" else "policy.sweep_step_m"
+    step_m = sc.policy.oracle_position_step_m if kind == "oracle" else sc.policy.sweep_step_m
+    n = math.ceil(sc.wire.length_m / step_m - 1e-9) + 1
+    epochs = math.ceil(86400.0 / sc.policy.oracle_epoch_s)
+    if n > MAX_PLAN_POSITIONS:
+        return key, (f"{kind}'s plan would hold {n:,} positions along the {sc.wire.length_m:g} m wire (every "
+                     f"{step_m:g} m), at most {MAX_PLAN_POSITIONS:,}: give a step of at least "
+                     f"{sc.wire.length_m / (MAX_PLAN_POSITIONS - 1):.3g} m")
+    if epochs * n * n > MAX_PLAN_TRANSITIONS:
+        return "policy.oracle_epoch_s", (
+            f"{kind}'s plan would weigh {epochs * n * n:.3g} moves a day ({epochs:,} epochs every "
+            f"{sc.policy.oracle_epoch_s:g} s x {n:,}^2 positions), at most {MAX_PLAN_TRANSITIONS:.0e}: give a longer "
+            f"policy.oracle_epoch_s or a coarser {key}")
+    return None
+
+
 def _sensor_range_problem(sc: Scenario) -> str | None:
     """The INA219 in series with the panel must carry and read the panel's current.
 
@@ -183,6 +214,9 @@ def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     sensor_problem = _sensor_range_problem(sc)
     if sensor_problem:
         bad.append(("panel.peak_power_w", sensor_problem))
+    plan_problem = _plan_size_problem(sc)
+    if plan_problem:
+        bad.append(plan_problem)
     if sc.weather.model == "file" and not sc.weather.path:
         bad.append(("weather.path", "weather.model is file: give the weather file's path"))
     if sc.canopy.source == "file":
