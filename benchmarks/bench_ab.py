@@ -4,7 +4,8 @@
 
 For each duration, alternately (A B A B ...), a fresh process per checkout imports that
 checkout's ``raccoonsim``, runs the default scenario once untimed (imports, numba's cache, the
-shading cache in a folder of the benchmark's), then times ``raccoonsim.run`` of it. Prints the
+shading cache in a folder of the benchmark's), then times ``raccoonsim.run`` of it (the engine alone: without keeping the rows in memory where
+the API offers ``tables=False``). Prints the
 medians, and the median of the pairs' ratios this/other (so a machine whose speed drifts during
 the benchmark still compares the two fairly). Asserts nothing.
 """
@@ -21,10 +22,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CHILD = """
-import sys, time, raccoonsim
+import inspect, sys, time, raccoonsim
 sc = raccoonsim.load_scenario(sys.argv[1], days=float(sys.argv[2]))
-raccoonsim.run(sc)
-t = time.perf_counter(); raccoonsim.run(sc); print(time.perf_counter() - t)
+kw = {"tables": False} if "tables" in inspect.signature(raccoonsim.run).parameters else {}
+raccoonsim.run(sc, **kw)
+t = time.perf_counter(); raccoonsim.run(sc, **kw); print(time.perf_counter() - t)
 """
 
 

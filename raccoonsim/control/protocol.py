@@ -38,6 +38,15 @@ class State(str, Enum):
     SWEEP = "sweep"
     MOVE = "move"
 
+    label: str  # the value as a plain attribute: read for every row and decision, without the Enum descriptor
+
+
+def _set_labels() -> None:
+    for member in State:
+        member.label = member.value
+
+
+_set_labels()
 
 @dataclass(frozen=True)
 class Measure:
@@ -98,7 +107,7 @@ class PolicyBase:
         self.last_measured_w = math.nan
 
     def _record(self, decision: str, measured_w: float = math.nan) -> None:
-        self.events.append(Decision(decision, self.state.value, self.position_m, measured_w, self.g_best_w,
+        self.events.append(Decision(decision, self.state.label, self.position_m, measured_w, self.g_best_w,
                                     self.x_best_m, self.step_m, self.inertia))
 
     def _measure(self):

@@ -277,13 +277,13 @@ class Engine:
             bus.advance(now)
             if not bus.alive or bus.boots != boot:  # browned out (and maybe back): reboot
                 break
-            bus.state_label = policy.state.value
+            bus.state_label = policy.state.label
             cmd = gen.send(result)
             if policy.events:
                 for d in policy.events:  # decisions taken before this command, stamped now
                     bus.events.append(event_row(now, d.decision, bus, d))
                 policy.events.clear()
-            bus.state_label = policy.state.value
+            bus.state_label = policy.state.label
             if isinstance(cmd, Measure):
                 result = bus.measure(now)
             elif isinstance(cmd, Move):

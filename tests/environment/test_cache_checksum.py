@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from raccoonsim.cache import CHECKSUM_KEY
 from raccoonsim.cli import main
 from raccoonsim.environment import canopy as cm
 from raccoonsim.hardware import perturb_observe as po
@@ -23,7 +24,7 @@ def _tamper(path, how):
     with np.load(path, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
     for k, v in arrays.items():
-        if k == "content_sha256" or v.dtype == bool:
+        if k == CHECKSUM_KEY or v.dtype == bool:
             continue
         arrays[k] = np.full_like(v, np.nan if how == "nan" else 1.0)
     np.savez(path, **arrays)
