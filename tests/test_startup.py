@@ -67,9 +67,9 @@ def test_the_cached_stc_point_is_the_curve_s_own(tmp_path, monkeypatch):
 
 def test_the_cached_cec_names_are_pvlib_s(tmp_path, monkeypatch):
     monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
-    from raccoonsim.schema.catalogs import cec_database, cec_module_names
+    from raccoonsim.schema.catalogs import EXTRA_CEC_MODULES, cec_database, cec_module_names
 
-    want = frozenset(cec_database().columns)
+    want = frozenset(cec_database().columns) | frozenset(EXTRA_CEC_MODULES)
     assert cec_module_names.__wrapped__() == want
     assert len(list(tmp_path.glob("cec-names-*.npz"))) == 1
     assert cec_module_names.__wrapped__() == want

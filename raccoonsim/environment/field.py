@@ -29,6 +29,13 @@ scatter (its part T^p_b - T^Omega arrives as isotropic diffuse), SVF_b and H_b t
 horizon views through leaves of band b (the mean of T^p_b), and the IAMs of
 :mod:`raccoonsim.hardware.optics`. Black leaves (a = 1, Omega = 1) without a cover model take
 the expression above, the same numbers to the bit.
+
+With ``panel.spectral_modifier: airmass`` the cells convert M(zenith) E_eff
+(:func:`raccoonsim.hardware.panel.air_mass_modifier`); with ``panel.temperature_model:
+noct_sam`` the cell temperature takes the light incident on the panel (the expression with every
+IAM 1) and M E_eff (:func:`raccoonsim.hardware.panel.noct_sam_c`). A ``sam_desoto`` cover gives
+the circumsolar light the sky's IAM, as SAM does. With neither option the panel is evaluated as
+before, operation for operation.
 """
 
 from __future__ import annotations
@@ -120,7 +127,11 @@ class PowerField:
         self.iam = optics_mod.iam_function(p.iam_model, p.iam_refractive_index, p.iam_ar_refractive_index,
                                            p.iam_martin_ruiz_a_r)
         self.iam_diffuse = optics_mod.diffuse_iam(p.iam_model, p.tilt_deg, p.iam_refractive_index,
-                                                  p.iam_ar_refractive_index, p.iam_martin_ruiz_a_r)
+                                                  p.iam_ar_refractive_index, p.iam_martin_ruiz_a_r, p.iam_diffuse)
+        #: circumsolar light through the cover at the sky's IAM (SAM's cover) rather than the beam's
+        self.circumsolar_diffuse = self.iam is not None and optics_mod.circumsolar_as_diffuse(p.iam_model)
+        #: the spectral modifier or the NOCT model: the panel's general path (:meth:`_panel_general_w`)
+        self.general_panel = p.spectral_modifier != "none" or p.temperature_model != "faiman"
         self.band_weights = optics_mod.band_weights(p.spectral_response)
         #: black leaves and no cover model: the black-leaf expression (module doc)
         self.black = self.leaves.is_black and self.iam is None
@@ -223,6 +234,11 @@ class PowerField:
             t_beam = self.shading.lookup(sun.azimuth_deg[rows], sun.elevation_deg[rows], f)  # (rows, n_x)
             if not self.black:
                 e_poa = self._scattering_poa(sun, poa, rows, t_beam, aoi, bands, ground)
+                if self.general_panel:
+                    incident = (self._scattering_poa(sun, poa, rows, t_beam, aoi, bands, ground, cover=False)
+                                if sc.panel.temperature_model == "noct_sam" else e_poa)
+                    pv[rows] = self._panel_general_w(e_poa, incident, sun, rows)
+                    continue
                 tmp = np.empty_like(e_poa)
                 pv[rows] = self._panel_w(e_poa, sun, rows, tmp, pvwatts, low_light)
                 continue
@@ -240,6 +256,9 @@ class PowerField:
                 with np.errstate(divide="ignore", invalid="ignore"):
                     scale = np.where(ghi > 0, ground_light / ghi, 0.0)
                 e_poa += (poa.ground_diffuse_w_m2[rows] * scale)[:, None]
+            if self.general_panel:
+                pv[rows] = self._panel_general_w(e_poa, e_poa, sun, rows)
+                continue
             pv[rows] = self._panel_w(e_poa, sun, rows, tmp, pvwatts, low_light)
         return DayField(day=day, t0_s=t0_s, step_s=self.step_s,
                         times=starts if starts is not None else centres,
@@ -262,6 +281,34 @@ class PowerField:
         t_cell = panel_mod.cell_temperature_c(e_poa, sun.air_temperature_c[rows, None],
                                               sun.wind_speed_m_s[rows, None])
         return panel_mod.pv_power_w(sc.panel, e_poa, t_cell)
+
+    def _panel_general_w(self, covered: np.ndarray, incident: np.ndarray, sun: solar.SunSky,
+                         rows: np.ndarray) -> np.ndarray:
+        """The panel's MPP power [W] with a spectral modifier or the NOCT cell temperature.
+
+        ``covered``: the light through the cover [W/m2], ``incident``: the light on the panel
+        (the same without a cover model); the cells convert ``covered`` times the spectral
+        modifier M(zenith) (:func:`raccoonsim.hardware.panel.spectral_factor`), at the cell
+        temperature of ``panel.temperature_model``
+        (:func:`raccoonsim.hardware.panel.cell_temperature_for`).
+        """
+        sc = self.sc
+        covered = np.maximum(covered, 0.0)
+        incident = np.maximum(incident, 0.0)
+        m = panel_mod.spectral_factor(sc.panel, sun.zenith_deg[rows], sc.site.altitude_m)
+        converted = covered if m is None else covered * m[:, None]
+        t_cell = panel_mod.cell_temperature_for(sc.panel, incident, covered, converted,
+                                                sun.air_temperature_c[rows, None], sun.wind_speed_m_s[rows, None])
+        return panel_mod.pv_power_w(sc.panel, converted, t_cell)
+
+    def _direct_w(self, poa: solar.PlaneOfArray, rows, aoi: np.ndarray, cover: bool = True) -> np.ndarray:
+        """Beam and circumsolar light on the panel through the cover [W/m2], before the canopy."""
+        if not cover:
+            return poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows]
+        if self.circumsolar_diffuse:
+            return (poa.beam_w_m2[rows] * optics_mod.beam_iam(self.iam, aoi[rows])
+                    + poa.circumsolar_w_m2[rows] * self.iam_diffuse[0])
+        return (poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows]) * optics_mod.beam_iam(self.iam, aoi[rows])
 
     def light(self, day: int, weights: tuple[float, ...] | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -296,7 +343,7 @@ class PowerField:
             ground = self.sc.panel.tilt_deg > 0 and self.sc.weather.albedo > 0
             t_black = self.shading.lookup(sun.azimuth_deg, sun.elevation_deg, f)
             total = self._scattering_poa(sun, poa, rows, t_black, aoi, self._bands(f), ground)
-            beam = (poa.beam_w_m2 + poa.circumsolar_w_m2) * optics_mod.beam_iam(self.iam, aoi)
+            beam = self._direct_w(poa, rows, aoi)
             beam_t = leaf_optics.power_transmittance(t_black, self.leaves.direct_exponent)
             direct = beam[:, None] * beam_t
             ones = np.ones((n, 1))
@@ -315,12 +362,13 @@ class PowerField:
         return out
 
     def _scattering_poa(self, sun: solar.SunSky, poa: solar.PlaneOfArray, rows: np.ndarray, t_black: np.ndarray,
-                        aoi: np.ndarray, bands, ground: bool) -> np.ndarray:
-        """E_eff [W/m2] on the rows ``rows`` (the module doc's expression), (rows, n_x)."""
+                        aoi: np.ndarray, bands, ground: bool, cover: bool = True) -> np.ndarray:
+        """E_eff [W/m2] on the rows ``rows`` (the module doc's expression), (rows, n_x); with
+        ``cover`` False every IAM is 1 (the light incident on the panel)."""
         sc = self.sc
-        iam_sky, iam_hor, iam_gnd = self.iam_diffuse
+        iam_sky, iam_hor, iam_gnd = self.iam_diffuse if cover else (1.0, 1.0, 1.0)
         t_dir = leaf_optics.power_transmittance(t_black, self.leaves.direct_exponent)
-        beam = (poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows]) * optics_mod.beam_iam(self.iam, aoi[rows])
+        beam = self._direct_w(poa, rows, aoi, cover)
         e = beam[:, None] * t_dir
         cos_z = np.maximum(np.cos(np.radians(sun.zenith_deg[rows])), 0.0)
         beam_h = sun.dni_w_m2[rows] * cos_z

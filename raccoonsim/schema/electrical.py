@@ -8,7 +8,12 @@ from typing import Literal
 from pydantic import field_validator
 
 from .base import PAPER, Section, param
-from .catalogs import cec_module_names
+from .catalogs import EXTRA_CEC_MODULES, cec_module_names
+
+
+#: De Soto et al.'s (2006) air-mass modifier's coefficients a_0..a_4 for crystalline silicon (after
+#: King et al.'s Sandia model), as SAM's CEC model and PVWatts v8 use them (``lib_cec6par.cpp``)
+DESOTO_AIR_MASS_COEFFICIENTS = (0.918093, 0.086257, -0.024459, 0.002816, -0.000126)
 
 
 class Panel(Section):
@@ -19,7 +24,8 @@ class Panel(Section):
         "`pvwatts`: PVWatts DC with a temperature coefficient. `cec`: pvlib's single-diode model with the CEC "
         "parameters of `panel.cec_module`, scaled to `peak_power_w`.")
     cec_module: str = param("Lumeta_LEF028B", "-", "pvlib's CEC database: a 12-cell (6 V class) mono-Si module",
-                            "Module name in pvlib's CEC database for `model: cec`.")
+                            "Module name in pvlib's CEC database for `model: cec` (or "
+                            "`PVWatts_v8_standard_CS1H_320MS`, the CEC parameters PVWatts v8's standard module runs on).")
     peak_power_w: float = param(2.0, "W", "assumption: a small 6 V panel; in the default stand the shade at 14:00 then gives the paper's ~0.07 W",
                                 "MPP power at STC (1000 W/m2, 25 degC cell).", gt=0, le=1000)
     gamma_per_c: float = param(-0.004, "1/degC", "typical crystalline silicon datasheet value",
@@ -29,18 +35,46 @@ class Panel(Section):
         "`model: pvwatts` only. `single_diode`: PVWatts' power times the relative efficiency of "
         "`panel.cec_module` at 25 degC from the single-diode model (0.92 of linear at 35 W/m2, 0.85 at "
         "10 W/m2 for the default module). `none`: linear to zero irradiance.")
-    iam_model: Literal["physical", "martin_ruiz", "none"] = param(
+    iam_model: Literal["physical", "martin_ruiz", "sam_desoto", "none"] = param(
         "physical", "-", "De Soto et al. (2006) / PVWatts: Fresnel reflection in a glass cover (pvlib.iam.physical)",
         "Incidence-angle modifier of the panel's cover: beam at its angle of incidence, sky, horizon and "
-        "ground diffuse integrated over their directions (pvlib.iam.marion_integrate). `none`: no reflection.")
+        "ground diffuse as `panel.iam_diffuse` says. `sam_desoto`: the cover as NREL's SAM and PVWatts v8 "
+        "compute it (De Soto's Fresnel cover, every component relative to the anti-reflective layer's times "
+        "bare glass's normal transmittance and capped at 1, diffuse through bare glass at Brandemuehl & "
+        "Beckman's equivalent angles, circumsolar and horizon light as sky diffuse). `none`: no reflection.")
+    iam_diffuse: Literal["marion", "equivalent_angle"] = param(
+        "marion", "-", "Marion (2017) doi:10.1016/j.solener.2017.03.027; Brandemuehl & Beckman (1980), "
+        "Duffie & Beckman (2013) eqs. 5.4.1-5.4.2",
+        "How the cover's IAM weighs diffuse light: `marion` integrates it over the sky's, horizon's and "
+        "ground's directions (pvlib.iam.marion_integrate); `equivalent_angle` takes it at Brandemuehl & "
+        "Beckman's equivalent angles (59.7 deg for a horizontal sky; the horizon band at the sky's). "
+        "`iam_model: sam_desoto` always takes its own equivalent angles.")
     iam_refractive_index: float = param(1.526, "-", "PVWatts (Dobos 2014): soda-lime glass",
-                                        "`iam_model: physical`: refractive index of the cover.", gt=1, le=3)
+                                        "`iam_model: physical` or `sam_desoto`: refractive index of the cover.", gt=1, le=3)
     iam_ar_refractive_index: float | None = param(
         None, "-", "assumption: an uncoated small panel",
-        "`iam_model: physical`: refractive index of an anti-reflective coating on the cover (e.g. 1.3); "
-        "unset: none.", gt=1, le=3)
+        "`iam_model: physical` or `sam_desoto`: refractive index of an anti-reflective coating on the cover "
+        "(e.g. 1.3, PVWatts v8's); unset: none.", gt=1, le=3)
     iam_martin_ruiz_a_r: float = param(0.16, "-", "Martin & Ruiz (2001): typical glass module",
                                        "`iam_model: martin_ruiz`: the angular loss coefficient a_r.", gt=0, le=1)
+    spectral_modifier: Literal["none", "airmass"] = param(
+        "none", "-", "De Soto et al. (2006) doi:10.1016/j.solener.2005.06.010 (SAM's CEC model, PVWatts v8)",
+        "Spectral modifier of the open sky's light: `airmass` multiplies the light the cells convert by "
+        "M = sum_i a_i AM^i (`panel.spectral_coefficients`), AM Kasten & Young's air mass at the site's "
+        "pressure, the zenith held at 86 deg. `none`: 1.")
+    spectral_coefficients: tuple[float, float, float, float, float] = param(
+        DESOTO_AIR_MASS_COEFFICIENTS, "-", "De Soto et al. (2006), as SAM's CEC model uses them: crystalline silicon",
+        "`spectral_modifier: airmass`: a_0..a_4 of the air-mass polynomial.")
+    temperature_model: Literal["faiman", "noct_sam"] = param(
+        "faiman", "-", "Faiman (2008) doi:10.1002/pip.813; SAM's NOCT model (Gilman et al. 2018, NREL/TP-6A20-67399)",
+        "Cell temperature: `faiman` T_air + E / (25 + 6.84 wind) at the light through the cover; `noct_sam` "
+        "SAM's NOCT model as PVWatts v8 uses it, T_air + E/800 (NOCT - 20) (1 - eta / tau alpha) "
+        "9.5 / (5.7 + 3.8 * 0.51 wind), tau alpha 0.9 times the share of the light the cells convert.")
+    noct_c: float = param(45.0, "degC", "PVWatts v8: an open-rack array (49 on a roof)",
+                          "`temperature_model: noct_sam`: the nominal operating cell temperature.", ge=20, le=80)
+    noct_module_efficiency: float = param(0.19, "-", "PVWatts v8's standard module: 19 % at STC",
+                                          "`temperature_model: noct_sam`: the module's STC efficiency eta.",
+                                          gt=0, le=0.5)
     spectral_response: Literal["silicon", "flat"] = param(
         "silicon", "-", "pvlib.spectrum.get_example_spectral_response: a measured c-Si cell (Driesse & Stein 2020)",
         "How the panel weighs the canopy's PAR and NIR light: `silicon` by a crystalline-silicon spectral "
@@ -53,7 +87,7 @@ class Panel(Section):
     @classmethod
     def _known_module(cls, v: str) -> str:
         if v not in cec_module_names():
-            raise ValueError(f"{v!r} is not in pvlib's CEC module database")
+            raise ValueError(f"{v!r} is not in pvlib's CEC module database (nor {', '.join(EXTRA_CEC_MODULES)})")
         return v
 
 
