@@ -1,22 +1,29 @@
-"""The unshaded panel's annual DC energy against NREL's PVWatts v8 (PySAM), on pvlib's bundled TMY3 files.
+"""The unshaded panel's annual DC energy against NREL's PVWatts v8 (PySAM), on pvlib's bundled weather files.
 
-Both read the same hourly weather file (pvlib's ``723170TYA.CSV``, Greensboro NC, and
-``703165TY.csv``, Sand Point AK), with the same albedo (0.2), zero losses, a fixed open-rack
-panel facing south (horizontal and tilted 30 deg; ground coverage ratio 0.01, so that v8's
-row-to-row self-shading is nil), v8's "standard" module. Ours: the project's power field
-(:class:`raccoonsim.environment.field.PowerField`, open sky, one-hour steps, Perez) with the
-panel set as v8's standard module is: gamma -0.0037 /degC, an anti-reflective glass cover
-(``iam_ar_refractive_index`` 1.3) and the low-light efficiency of a CS1H-series module (v8
-uses the CEC parameters of the CS1H-320MS; pvlib's database has the CS1H-325MS).
+Both read the same hourly weather file (pvlib's TMY3 ``723170TYA.CSV``, Greensboro NC, and
+``703165TY.csv``, Sand Point AK, and its TMY2 ``12839.tm2``, Miami FL), with the same albedo
+(0.2), zero losses, a fixed open-rack panel facing south (horizontal and tilted 30 deg; ground
+coverage ratio 0.01, so that v8's row-to-row self-shading is nil), v8's "standard" module.
 
-What still differs, and is printed per case as the residual's parts:
+Ours: the project's power field (:class:`raccoonsim.environment.field.PowerField`, open sky,
+one-hour steps, Perez) with the panel set as v8's standard module is (``V8_PANEL``; SAM
+Simulation Core, ``ssc/cmod_pvwattsv8.cpp`` and ``shared/lib_cec6par.cpp``):
 
-- transposition: v8's own Perez and sun position against pvlib's (poa);
-- the cover: v8 transmits ``tpoa`` of ``poa`` (De Soto's cover with equivalent angles for the
-  diffuse; ours Marion's integral);
-- cell temperature: v8 uses a NOCT model (45 degC), ours Faiman's (u0 25, u1 6.84);
-- the module: v8 runs the CEC single-diode model with its air-mass modifier (De Soto 2006) at
-  the cell temperature; ours PVWatts' gamma times the single-diode efficiency at 25 degC.
+- the CEC single-diode model at the cell temperature with the parameters of the Canadian Solar
+  CS1H-320MS that v8 hard-codes (``cec_module: PVWatts_v8_standard_CS1H_320MS``);
+- De Soto's air-mass modifier (``spectral_modifier: airmass``);
+- SAM's NOCT cell temperature, NOCT 45 degC (open rack), efficiency Vmp Imp / (1000 W/m2 area)
+  = 0.1913 (``temperature_model: noct_sam``);
+- SAM's De Soto cover with v8's anti-reflective glass (n 1.526 under a layer of n 1.3;
+  ``iam_model: sam_desoto``): diffuse light at Brandemuehl & Beckman's equivalent angles.
+
+What still differs is the plane of array (v8's own sun position and Perez against pvlib's, and
+how each reads the hourly file around sunrise and sunset): printed per case as ``poa ours/v8``,
+with ``chain`` the rest (ours over v8 once our plane-of-array irradiation is scaled to v8's).
+``before`` is ours with the panel as it was configured before these options (PVWatts' gamma
+-0.0037 /degC times the CS1H-325MS's 25 degC low-light efficiency, pvlib's physical IAM with the
+same coating, Marion's diffuse integral, Faiman's cell temperature); ``linear`` the panel
+without cover and low-light models.
 
     python benchmarks/pvwatts_v8.py
 """
@@ -36,12 +43,19 @@ from raccoonsim.environment.field import PowerField  # noqa: E402
 from raccoonsim.schema.scenario import Scenario  # noqa: E402
 
 DATA = Path(pvlib.__file__).parent / "data"
-FILES = {"Greensboro NC": "723170TYA.CSV", "Sand Point AK": "703165TY.csv"}
+FILES = {"Greensboro NC": "723170TYA.CSV", "Sand Point AK": "703165TY.csv", "Miami FL": "12839.tm2"}
 TILTS = (0.0, 30.0)
 ALBEDO = 0.2
-V8_PANEL = {"peak_power_w": 1000.0, "gamma_per_c": -0.0037, "iam_model": "physical",
-            "iam_ar_refractive_index": 1.3, "low_light": "single_diode",
-            "cec_module": "Canadian_Solar_Inc__CS1H_325MS"}
+#: PVWatts v8's standard module's CS1H-320MS: Vmp [V], Imp [A], area [m2] (ssc/cmod_pvwattsv8.cpp)
+V8_VMP_V, V8_IMP_A, V8_AREA_M2 = 35.8, 9.01, 1.6864
+V8_PANEL = {"peak_power_w": 1000.0, "model": "cec", "cec_module": "PVWatts_v8_standard_CS1H_320MS",
+            "spectral_modifier": "airmass", "temperature_model": "noct_sam", "noct_c": 45.0,
+            "noct_module_efficiency": V8_VMP_V * V8_IMP_A / (1000.0 * V8_AREA_M2),
+            "iam_model": "sam_desoto", "iam_refractive_index": 1.526, "iam_ar_refractive_index": 1.3}
+#: the panel as this benchmark configured it before the options above
+BEFORE_PANEL = {"peak_power_w": 1000.0, "gamma_per_c": -0.0037, "iam_model": "physical",
+                "iam_ar_refractive_index": 1.3, "low_light": "single_diode",
+                "cec_module": "Canadian_Solar_Inc__CS1H_325MS"}
 
 
 def pvwatts_v8(path: Path, tilt_deg: float) -> dict[str, np.ndarray]:
@@ -60,69 +74,72 @@ def pvwatts_v8(path: Path, tilt_deg: float) -> dict[str, np.ndarray]:
     m.Lifetime.analysis_period = 1
     m.execute()
     o = m.Outputs
-    return {k: np.asarray(getattr(o, k), dtype=float) for k in ("dc", "poa", "tpoa", "tcell")}
+    return {k: np.asarray(getattr(o, k), dtype=float) for k in ("dc", "poa", "tpoa", "tcell", "tamb", "wspd")}
 
 
-def scenario(path: Path, tilt_deg: float, **panel) -> Scenario:
+def site_of(path: Path) -> dict:
+    """The weather file's site (TMY3 or TMY2 header, via pvlib)."""
+    read = pvlib.iotools.read_tmy2 if path.suffix.lower() == ".tm2" else pvlib.iotools.read_tmy3
+    meta = read(path)[1]
+    return {"latitude_deg": meta["latitude"], "longitude_deg": meta["longitude"], "altitude_m": meta["altitude"],
+            "timezone": f"Etc/GMT{-int(meta['TZ']):+d}"}
+
+
+def scenario(path: Path, tilt_deg: float, panel: dict) -> Scenario:
     """Our open-sky scenario on the weather file (the file's site, a typical year, hourly steps)."""
-    meta = pvlib.iotools.read_tmy3(path, map_variables=True)[1]
     return Scenario.model_validate({
-        "site": {"latitude_deg": meta["latitude"], "longitude_deg": meta["longitude"],
-                 "altitude_m": meta["altitude"], "timezone": f"Etc/GMT{-int(meta['TZ']):+d}"},
+        "site": site_of(path),
         "simulation": {"start": "2025-01-01", "duration_days": 365, "step_s": 3600, "position_step_m": 10.0},
         "weather": {"model": "file", "path": str(path), "year": "typical", "transposition": "perez",
                     "albedo": ALBEDO},
         "canopy": {"source": "none"},
-        "panel": {"model": "pvwatts", "tilt_deg": tilt_deg, "azimuth_deg": 180.0, **V8_PANEL, **panel},
+        "panel": {"model": "pvwatts", "tilt_deg": tilt_deg, "azimuth_deg": 180.0, **panel},
     })
 
 
-def ours_dc_kwh(path: Path, tilt_deg: float, **panel) -> float:
-    """Our panel's annual DC energy [kWh] on the file, 1 kW, open sky."""
-    pf = PowerField(scenario(path, tilt_deg, **panel), np.random.default_rng(0))
+def ours_dc_kwh(path: Path, tilt_deg: float, panel: dict | None = None, **changes) -> float:
+    """Our panel's annual DC energy [kWh] on the file, 1 kW, open sky (``V8_PANEL`` with ``changes``)."""
+    pf = PowerField(scenario(path, tilt_deg, {**(V8_PANEL if panel is None else panel), **changes}),
+                    np.random.default_rng(0))
     total = 0.0
     for day in range(pf.n_days()):
         total += float(pf.day(day).pv_mpp_w[:, 0].sum()) * pf.step_s / 3600.0
     return total / 1000.0
 
 
-def comparison(path: Path, tilt_deg: float) -> dict[str, float]:
+#: our open-sky plane of array through a linear panel of 1 kW with no cover and no temperature loss
+BARE_PANEL = {"peak_power_w": 1000.0, "model": "pvwatts", "gamma_per_c": 0.0, "iam_model": "none", "low_light": "none"}
+
+
+def comparison(path: Path, tilt_deg: float, before: bool = True) -> dict[str, float]:
     """v8's and our annual DC energy [kWh] on ``path`` at ``tilt_deg``, and the residual's parts.
 
-    Returns ``v8``, ``ours``, ``old`` (ours with the linear panel and no cover, as before the
-    cover and low-light models), ``poa`` (our open-sky plane-of-array irradiation over v8's),
-    ``cover`` (v8's transmitted fraction over ours), ``dt_c`` (v8's cell temperature minus
-    Faiman's at v8's irradiance, irradiance-weighted [degC]), ``ours_v8_cover`` (ours with
-    v8's cover transmittance in place of ours) and ``ours_v8_rest`` (ours with v8's cover, its
-    plane-of-array irradiation and its cell temperature, through gamma: what is left is the
-    module model's part).
+    Returns ``v8``, ``ours`` (as v8's standard module), ``poa`` (our open-sky plane-of-array
+    irradiation over v8's) and ``chain`` (ours over v8 with our plane of array scaled to v8's:
+    the cover, spectrum, cell temperature and module together); with ``before`` also
+    ``before`` (the panel as configured before, :data:`BEFORE_PANEL`) and ``linear`` (no cover,
+    linear to zero irradiance).
     """
     v8 = pvwatts_v8(path, tilt_deg)
     ref = v8["dc"].sum() / 1000.0
     ours = ours_dc_kwh(path, tilt_deg)
-    old = ours_dc_kwh(path, tilt_deg, iam_model="none", low_light="none")
-    bare = ours_dc_kwh(path, tilt_deg, iam_model="none", low_light="none", gamma_per_c=0.0)
-    covered = ours_dc_kwh(path, tilt_deg, low_light="none", gamma_per_c=0.0)
-    data = pvlib.iotools.read_tmy3(path, map_variables=True)[0]
-    faiman = pvlib.temperature.faiman(v8["poa"], data["temp_air"].to_numpy(), data["wind_speed"].to_numpy())
-    cover = (v8["tpoa"].sum() / v8["poa"].sum()) / (covered / bare)
-    return {"v8": ref, "ours": ours, "old": old, "poa": bare / (v8["poa"].sum() / 1000.0), "cover": cover,
-            "dt_c": float(np.sum((v8["tcell"] - faiman) * v8["poa"]) / v8["poa"].sum()),
-            "ours_v8_cover": ours * cover,
-            "ours_v8_rest": ours * cover / (bare / (v8["poa"].sum() / 1000.0))
-            * (1.0 + V8_PANEL["gamma_per_c"] * float(np.sum((v8["tcell"] - faiman) * v8["poa"]) / v8["poa"].sum()))}
+    poa = ours_dc_kwh(path, tilt_deg, BARE_PANEL) / (v8["poa"].sum() / 1000.0)
+    out = {"v8": ref, "ours": ours, "poa": poa, "chain": ours / poa / ref}
+    if before:
+        out["before"] = ours_dc_kwh(path, tilt_deg, BEFORE_PANEL)
+        out["linear"] = ours_dc_kwh(path, tilt_deg, BEFORE_PANEL, iam_model="none", low_light="none")
+    return out
 
 
 def main() -> int:
-    print(f"{'weather file':14s} {'tilt':>5s} {'v8 [kWh]':>9s} {'ours':>8s} {'diff':>7s} {'old':>7s} "
-          f"{'v8 cover':>9s} {'module':>7s}   poa ours/v8, cover v8/ours, v8 Tcell - Faiman")
+    print(f"{'weather file':14s} {'tilt':>5s} {'v8 [kWh]':>9s} {'ours':>8s} {'diff':>7s} {'before':>8s} {'linear':>8s} "
+          f"{'poa ours/v8':>12s} {'chain':>7s}")
     for name, f in FILES.items():
         for tilt in TILTS:
             c = comparison(DATA / f, tilt)
             print(f"{name:14s} {tilt:5.0f} {c['v8']:9.1f} {c['ours']:8.1f} {100 * (c['ours'] / c['v8'] - 1):+6.2f}% "
-                  f"{100 * (c['old'] / c['v8'] - 1):+6.2f}% {100 * (c['ours_v8_cover'] / c['v8'] - 1):+8.2f}% "
-                  f"{100 * (c['ours_v8_rest'] / c['v8'] - 1):+6.2f}%   "
-                  f"{c['poa']:.4f}, {c['cover']:.4f}, {c['dt_c']:+.2f} degC")
+                  f"{100 * (c['before'] / c['v8'] - 1):+7.2f}% {100 * (c['linear'] / c['v8'] - 1):+7.2f}% "
+                  f"{c['poa']:12.4f} {100 * (c['chain'] - 1):+6.2f}%")
     return 0
 
 

@@ -1,11 +1,12 @@
-"""The unshaded panel's annual DC energy against NREL's PVWatts v8 (PySAM), on two of pvlib's TMY3 files.
+"""The unshaded panel's annual DC energy against NREL's PVWatts v8 (PySAM), on pvlib's TMY3 file of Sand Point AK.
 
 The comparison itself is ``benchmarks/pvwatts_v8.py`` (its docstring says what is set equal and
-what still differs). Here: within 2.5 % as modelled (-0.9 to -2.3 %); within 1 % once v8's own
-cover transmittance, plane-of-array irradiation and cell temperature are put in place of ours
-(what is left is the module model: v8's air-mass modifier and single-diode temperature
-behaviour); the plane of array within 1 %; and the old chain (linear panel, no cover) above v8
-by more than 1 % (+1.3 to +4.6 %).
+what still differs; it runs three climates). Here the hardest of them, Sand Point AK (the low
+sun, high air masses and mostly diffuse light of 55 deg N), horizontal and tilted: with the
+panel configured as v8's standard module (the CS1H-320MS single-diode model, De Soto's air-mass
+modifier, SAM's NOCT cell temperature and De Soto cover) the annual DC energy is within 1 % of
+v8's (-0.08 and -0.31 %); the plane of array within 1 % (-0.26 and -0.55 %); the rest of the
+chain within 0.5 % once our plane of array is scaled to v8's (+0.17 and +0.24 %).
 """
 
 from __future__ import annotations
@@ -31,11 +32,9 @@ BENCH = _bench()
 
 
 @pytest.mark.parametrize("tilt", BENCH.TILTS)
-@pytest.mark.parametrize("name", list(BENCH.FILES))
-def test_annual_dc_energy_agrees_with_pvwatts_v8(name, tilt):
-    c = BENCH.comparison(BENCH.DATA / BENCH.FILES[name], tilt)
+def test_annual_dc_energy_agrees_with_pvwatts_v8(tilt):
+    c = BENCH.comparison(BENCH.DATA / BENCH.FILES["Sand Point AK"], tilt, before=False)
     assert 500 < c["v8"] < 2000  # kWh a year from 1 kW: the run is real
-    assert c["ours"] / c["v8"] - 1 == pytest.approx(0.0, abs=0.025)
-    assert c["ours_v8_rest"] / c["v8"] - 1 == pytest.approx(0.0, abs=0.01)
-    assert c["old"] / c["v8"] - 1 > 0.01  # without the cover and the low-light loss the panel was generous
+    assert c["ours"] / c["v8"] - 1 == pytest.approx(0.0, abs=0.01)
     assert c["poa"] == pytest.approx(1.0, abs=0.01)
+    assert c["chain"] == pytest.approx(1.0, abs=0.005)

@@ -32,6 +32,9 @@ def test_equivalent_angle_iam_is_close_to_marion_s_integral_for_glass(tilt):
     sky_eq = optics.diffuse_iam("physical", tilt, method="equivalent_angle")[0]
     assert sky_eq == pytest.approx(sky_int, rel=6e-3)
     assert sky_eq == pytest.approx(pvlib.iam.physical(optics.equivalent_angles_deg(tilt)[0]), rel=1e-12)
+    _, horizon, ground = optics.diffuse_iam("physical", tilt, method="equivalent_angle")
+    assert horizon == sky_eq  # the horizon band at the sky's angle
+    assert ground == pytest.approx(pvlib.iam.physical(optics.equivalent_angles_deg(tilt)[1]), rel=1e-12, abs=1e-12)
 
 
 @pytest.mark.parametrize("aoi", [1.0, 30.0, 60.0, 80.0])
@@ -152,3 +155,16 @@ def test_field_takes_the_noct_cell_temperature():
     t_cell = panel.noct_sam_c(e, 18.0, 2.0, 45.0, 0.19)
     want = linear.pv_mpp_w[lit, 0] * (1 - 0.004 * (t_cell - 25.0))
     np.testing.assert_allclose(hot.pv_mpp_w[lit, 0], want, rtol=1e-9)
+
+
+def test_field_s_noct_temperature_takes_the_incident_light_and_the_light_through_the_cover():
+    pf, incident = _field(gamma_per_c=0.0)
+    _, covered = _field(gamma_per_c=0.0, iam_model="physical")
+    _, hot = _field(iam_model="physical", temperature_model="noct_sam", noct_c=45.0, noct_module_efficiency=0.19)
+    lit = incident.pv_mpp_w[:, 0] > 0.01
+    to_w_m2 = 1000.0 / pf.sc.panel.peak_power_w
+    e_inc, e_cov = incident.pv_mpp_w[lit, 0] * to_w_m2, covered.pv_mpp_w[lit, 0] * to_w_m2
+    assert (e_cov < e_inc).all()
+    t_cell = panel.noct_sam_c(e_inc, 18.0, 2.0, 45.0, 0.19, e_cov)
+    np.testing.assert_allclose(hot.pv_mpp_w[lit, 0], covered.pv_mpp_w[lit, 0] * (1 - 0.004 * (t_cell - 25.0)),
+                               rtol=1e-9)
