@@ -18,8 +18,9 @@ Simulation Core, ``ssc/cmod_pvwattsv8.cpp`` and ``shared/lib_cec6par.cpp``):
   ``iam_model: sam_desoto``): diffuse light at Brandemuehl & Beckman's equivalent angles.
 
 What still differs is the plane of array (v8's own sun position and Perez against pvlib's, and
-how each reads the hourly file around sunrise and sunset): printed per case as ``poa ours/v8``,
-with ``chain`` the rest (ours over v8 once our plane-of-array irradiation is scaled to v8's).
+how each reads the hourly file around sunrise and sunset, and which two of its three components
+each keeps): printed per case as ``poa ours/v8``, with ``chain`` the rest (ours over v8 once our
+plane-of-array irradiation is scaled to v8's), then split by :func:`poa_split`.
 ``before`` is ours with the panel as it was configured before these options (PVWatts' gamma
 -0.0037 /degC times the CS1H-325MS's 25 degC low-light efficiency, pvlib's physical IAM with the
 same coating, Marion's diffuse integral, Faiman's cell temperature); ``linear`` the panel
@@ -131,6 +132,40 @@ def comparison(path: Path, tilt_deg: float, before: bool = True) -> dict[str, fl
     return out
 
 
+def poa_split(path: Path, tilt_deg: float) -> dict[str, float]:
+    """Where our open-sky plane of array differs from v8's, as fractions of v8's annual irradiation.
+
+    ``edge``: the hours in which the sun rises or sets (its apparent elevation changes sign
+    between the hour's start and end), ``full``: the hours with the sun up from start to end;
+    ``closure``: the file's daytime GHI over DNI cos z + DHI, z at the hour's centre (ours keeps
+    GHI and DNI, v8 DNI and DHI).
+    """
+    v8 = pvwatts_v8(path, tilt_deg)["poa"]
+    sc = scenario(path, tilt_deg, BARE_PANEL)
+    pf = PowerField(sc, np.random.default_rng(0))
+    ours = np.concatenate([pf.day(d).pv_mpp_w[:, 0] for d in range(pf.n_days())])
+    import pandas as pd
+
+    starts = pd.date_range(sc.simulation.start, periods=ours.size + 1, freq="h", tz=sc.site.timezone)
+    elevation = pvlib.solarposition.get_solarposition(starts, sc.site.latitude_deg, sc.site.longitude_deg,
+                                                      sc.site.altitude_m)["apparent_elevation"].to_numpy()
+    up0, up1 = elevation[:-1] > 0, elevation[1:] > 0
+    diff = ours - v8
+    if path.suffix.lower() == ".tm2":
+        data, meta = pvlib.iotools.read_tmy2(path)
+        ghi, dni, dhi = (data[k].to_numpy(dtype=float) for k in ("GHI", "DNI", "DHI"))
+        centres = data.index + pd.Timedelta(minutes=30)  # pvlib labels TMY2 hours by their start
+    else:
+        data, meta = pvlib.iotools.read_tmy3(path, map_variables=True)
+        ghi, dni, dhi = (data[k].to_numpy(dtype=float) for k in ("ghi", "dni", "dhi"))
+        centres = data.index - pd.Timedelta(minutes=30)  # and TMY3 hours by their end
+    zenith = pvlib.solarposition.get_solarposition(centres, meta["latitude"], meta["longitude"])["apparent_zenith"]
+    cosz = np.maximum(np.cos(np.radians(zenith.to_numpy())), 0.0)
+    day = ghi > 0
+    return {"edge": float(diff[up0 != up1].sum() / v8.sum()), "full": float(diff[up0 & up1].sum() / v8.sum()),
+            "closure": float(ghi[day].sum() / (dni * cosz + dhi)[day].sum())}
+
+
 def main() -> int:
     print(f"{'weather file':14s} {'tilt':>5s} {'v8 [kWh]':>9s} {'ours':>8s} {'diff':>7s} {'before':>8s} {'linear':>8s} "
           f"{'poa ours/v8':>12s} {'chain':>7s}")
@@ -140,6 +175,13 @@ def main() -> int:
             print(f"{name:14s} {tilt:5.0f} {c['v8']:9.1f} {c['ours']:8.1f} {100 * (c['ours'] / c['v8'] - 1):+6.2f}% "
                   f"{100 * (c['before'] / c['v8'] - 1):+7.2f}% {100 * (c['linear'] / c['v8'] - 1):+7.2f}% "
                   f"{c['poa']:12.4f} {100 * (c['chain'] - 1):+6.2f}%")
+    print("\nThe plane of array's difference (ours - v8, % of v8's year) in the hours of sunrise and sunset and in the")
+    print("hours the sun is up throughout; the file's daytime GHI over DNI cos z + DHI")
+    for name, f in FILES.items():
+        for tilt in TILTS:
+            p = poa_split(DATA / f, tilt)
+            print(f"{name:14s} {tilt:5.0f}  sunrise/sunset {100 * p['edge']:+6.2f}%  sun up {100 * p['full']:+6.2f}%  "
+                  f"GHI closure {p['closure']:.4f}")
     return 0
 
 

@@ -6,7 +6,6 @@ import functools
 import logging
 from typing import Any
 
-
 #: CEC single-diode parameters of modules not in pvlib's database, by name (the arguments of
 #: ``pvlib.pvsystem.calcparams_cec``). ``PVWatts_v8_standard_CS1H_320MS``: the Canadian Solar
 #: CS1H-320MS that PVWatts v8's "standard" module runs on, as the SAM Simulation Core sets it

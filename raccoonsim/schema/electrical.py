@@ -10,7 +10,6 @@ from pydantic import field_validator
 from .base import PAPER, Section, param
 from .catalogs import EXTRA_CEC_MODULES, cec_module_names
 
-
 #: De Soto et al.'s (2006) air-mass modifier's coefficients a_0..a_4 for crystalline silicon (after
 #: King et al.'s Sandia model), as SAM's CEC model and PVWatts v8 use them (``lib_cec6par.cpp``)
 DESOTO_AIR_MASS_COEFFICIENTS = (0.918093, 0.086257, -0.024459, 0.002816, -0.000126)

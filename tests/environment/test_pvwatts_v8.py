@@ -5,8 +5,8 @@ what still differs; it runs three climates). Here the hardest of them, Sand Poin
 sun, high air masses and mostly diffuse light of 55 deg N), horizontal and tilted: with the
 panel configured as v8's standard module (the CS1H-320MS single-diode model, De Soto's air-mass
 modifier, SAM's NOCT cell temperature and De Soto cover) the annual DC energy is within 1 % of
-v8's (-0.08 and -0.31 %); the plane of array within 1 % (-0.26 and -0.55 %); the rest of the
-chain within 0.5 % once our plane of array is scaled to v8's (+0.17 and +0.24 %).
+v8's (-0.08 and -0.32 %); the plane of array within 1 % (-0.26 and -0.55 %); the rest of the
+chain within 0.5 % once our plane of array is scaled to v8's (+0.17 and +0.23 %).
 """
 
 from __future__ import annotations

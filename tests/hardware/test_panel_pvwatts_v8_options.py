@@ -11,8 +11,7 @@ import pvlib
 import pytest
 
 from raccoonsim.environment.field import PowerField
-from raccoonsim.hardware import optics
-from raccoonsim.hardware import panel
+from raccoonsim.hardware import optics, panel
 from raccoonsim.schema.scenario import Scenario
 
 
@@ -112,7 +111,7 @@ def test_noct_sam_by_hand_and_against_pvlib():
 
 
 def test_pvwatts_v8_module_s_single_diode_parameters():
-    params, stc = panel.cec_params("PVWatts_v8_standard_CS1H_320MS")
+    _, stc = panel.cec_params("PVWatts_v8_standard_CS1H_320MS")
     # v8 scales the module's power by its datasheet Vmp Imp (35.8 V x 9.01 A): the parameters
     # give that at STC
     assert stc == pytest.approx(35.8 * 9.01, rel=1e-5)
