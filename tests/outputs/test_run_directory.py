@@ -194,7 +194,7 @@ def test_a_second_run_on_the_same_out_is_refused_and_the_first_goes_on(tmp_path,
             one_line_error(capsys.readouterr().err, "another raccoonsim run is writing", str(proc.pid))
         assert proc.poll() is None  # the first one is still running
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=300)  # ~2 s on a quiet machine; generous for a loaded one
     finally:
         if proc.poll() is None:
             proc.kill()
