@@ -34,12 +34,14 @@ import numpy as np
 import pandas as pd
 
 from ..config.loading import load_scenario
+from ..environment import transmittance_correction as correction_mod
 from ..environment.field import power_field
 from ..errors import ScenarioError
 from ..hardware import mppt as mppt_mod
 from ..hardware import sensors
-from ..power.wire_field import FieldAlongWire
 from ..schema.scenario import Scenario
+from .calibration_model import (CLOUD_KEY, CORRECTION_KEY, PRIOR_READINGS, FitResult, Layout, LogModel,  # noqa: F401
+                                fit, local_dates, segment_weights, simulate_field)
 from .robot_log import POWER_COLUMNS, RobotLog, read_log  # noqa: F401  (the log's reader, part of this API)
 
 
@@ -77,18 +79,24 @@ PARAMETERS: tuple[FreeParameter, ...] = (
 )
 
 
+#: the keys fitted as vectors: a factor per wire segment, a clear-sky index per log day
+VECTOR_KEYS = (CORRECTION_KEY, CLOUD_KEY)
+
+
 def parameter(key: str) -> FreeParameter:
     """The row of :data:`PARAMETERS` for ``key`` (a :class:`ScenarioError` naming ``--fit`` if none)."""
     for p in PARAMETERS:
         if p.key == key:
             return p
     raise ScenarioError("--fit", key, "not a parameter the calibration fits; it fits "
-                        + ", ".join(p.key for p in PARAMETERS))
+                        + ", ".join([p.key for p in PARAMETERS] + list(VECTOR_KEYS)))
 
 
 def free_parameters(sc: Scenario, keys: Sequence[str] | None = None, source: str = "<scenario>"
                     ) -> list[FreeParameter]:
-    """The parameters to fit: ``keys`` (each one of :data:`PARAMETERS`), or those that apply to ``sc``.
+    """The scalar parameters to fit: ``keys`` (each one of :data:`PARAMETERS`, or one of the vector
+    keys :data:`CORRECTION_KEY` and :data:`CLOUD_KEY`, which are checked and left out), or those that
+    apply to ``sc``.
 
     Raises
     ------
@@ -101,7 +109,12 @@ def free_parameters(sc: Scenario, keys: Sequence[str] | None = None, source: str
                             "sky the robot saw, so its readings cannot be matched one by one; calibrate with "
                             "weather.model: file (the site's measured weather for the log's days) or clearsky")
     if keys:
-        chosen = [parameter(k) for k in keys]
+        if CORRECTION_KEY in keys and not _trees(sc):
+            raise ScenarioError("--fit", CORRECTION_KEY, "this scenario has no use for it (no trees to correct)")
+        if CLOUD_KEY in keys and sc.weather.model != "clearsky":
+            raise ScenarioError("--fit", CLOUD_KEY, f"fits the clear sky's cloudy days (weather.model: clearsky); "
+                                                    f"this sky is {sc.weather.model}'s")
+        chosen = [parameter(k) for k in keys if k not in VECTOR_KEYS]
         for p in chosen:
             if not p.applies(sc):
                 raise ScenarioError("--fit", p.key, f"this scenario has no use for it ({p.what})")
@@ -162,24 +175,8 @@ def simulate_log(sc: Scenario, log: RobotLog) -> Simulated:
     -------
     Simulated
     """
-    pf = power_field(sc)
-    along = FieldAlongWire(pf.positions_m)
-    out = np.zeros(len(log))
-    elevation = np.zeros(len(log))
-    days = log.step // pf.steps_per_day
-    j, w = along.weights(log.position_m)
-    for d in np.unique(days):
-        rows = np.flatnonzero(days == d)
-        f = pf.day(int(d))
-        k = log.step[rows] - int(d) * pf.steps_per_day
-        out[rows] = along.rows_at(f.pv_mpp_w, k, j[rows], w[rows])
-        elevation[rows] = f.sun_elevation_deg[k]
-    if log.kind == "reading":
-        tracker = mppt_mod.MpptParams.from_scenario(sc.mppt, sc.panel)
-        panel_w = np.asarray(mppt_mod.tracked_power_at_w(out, tracker), dtype=float)
-        panel_v = np.where(panel_w > 0, np.asarray(tracker.panel_voltage_at(out), dtype=float), 0.0)
-        out = sensors.mean_power_reading_w(panel_w, panel_v, sensors.Ina219Params.from_scenario(sc.sensor))
-    return Simulated(out, elevation)
+    power, elevation = simulate_field(power_field(sc), sc, log)
+    return Simulated(power, elevation)
 
 
 def synthetic_log(sc: Scenario, time: pd.DatetimeIndex, position_m: np.ndarray, seed: int,
@@ -290,12 +287,49 @@ class Fitted:
 
 
 @dataclass(frozen=True)
+class Correction:
+    """The fitted ``canopy.transmittance_correction``: a factor per wire segment."""
+
+    segment_m: float
+    factors: np.ndarray  # (n_segments,) [-]
+    uncertainty: np.ndarray  # (n_segments,) one standard deviation [-], NaN where the fit cannot tell
+    readings: np.ndarray  # (n_segments,) daytime readings in each segment
+    start: np.ndarray  # (n_segments,) the factors the fit started from
+
+
+#: A day is cloudy if its fitted clear-sky index is below this, clear if at or above CLEAR_FROM.
+CLOUDY_BELOW = 0.9
+CLEAR_FROM = 0.95
+#: A day's clear-sky index is fitted only from this many daytime readings on.
+MIN_DAY_READINGS = 24
+#: A fitted Linke turbidity above this is no clear sky (Remund et al. 2003: 2-7 over the land
+#: masses; more is haze or cloud): the "clear" days were not.
+MAX_CLEAR_TURBIDITY = 7.0
+
+
+@dataclass(frozen=True)
+class Cloudiness:
+    """What the log says of the sky's cloudiness: fitted, or refused with the reason.
+
+    ``status`` is ``fitted`` (``weather.daily_clear_sky_index`` in the calibrated scenario),
+    ``refused`` (the log cannot identify it: too few cloudy or clear days; ``reason`` says which),
+    or ``not asked`` (the fit left it out: ``--fit`` without it, or a sky that is not the clear sky's).
+    ``days`` lists each log day tried: its date, daytime readings, fitted index and uncertainty, and
+    ``kind`` (``clear``, ``cloudy``, ``between`` or ``too few readings``).
+    """
+
+    status: str
+    reason: str
+    days: list[dict[str, Any]]
+
+
+@dataclass(frozen=True)
 class Calibration:
     """A finished calibration: the parameters, the fit's error, the calibrated scenario."""
 
     parameters: list[Fitted]
     scenario: Scenario  # the calibrated one
-    overrides: dict[str, float]  # key -> fitted value
+    overrides: dict[str, Any]  # key -> fitted value (a list of factors, a dict of days' indices)
     log: RobotLog
     daytime: np.ndarray  # mask of the rows fitted
     start_power_w: np.ndarray  # the start's simulated power at every row
@@ -305,6 +339,8 @@ class Calibration:
     mean_logged_w: float
     evaluations: int
     message: str
+    correction: Correction | None = None
+    cloudiness: Cloudiness | None = None
 
     @property
     def relative_rmse(self) -> float:
@@ -321,9 +357,77 @@ def _rmse(r: np.ndarray) -> float:
     return float(np.sqrt(np.mean(r * r))) if r.size else 0.0
 
 
+def _sd(res: FitResult) -> np.ndarray:
+    """One standard deviation of each entry of the vector (NaN where the fit cannot tell)."""
+    if res.x.size == 0:
+        return np.zeros(0)
+    cov = parameter_covariance(res.jac, res.fun, newey_west_lags(res.fun.size))
+    return np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+
+def _days_of(layout: Layout, res: FitResult, sd: np.ndarray, counts: dict[str, int]) -> list[dict[str, Any]]:
+    _, _, k = layout.parts(res.x)
+    _, _, k_sd = layout.parts(sd)
+    out = []
+    for d, n in counts.items():
+        if d in layout.dates:
+            i = layout.dates.index(d)
+            kind = "cloudy" if k[i] < CLOUDY_BELOW else "clear" if k[i] >= CLEAR_FROM else "between"
+            out.append({"date": d, "daytime_readings": n, "clear_sky_index": float(k[i]),
+                        "uncertainty": float(k_sd[i]) if np.isfinite(k_sd[i]) else None, "kind": kind})
+        else:
+            out.append({"date": d, "daytime_readings": n, "clear_sky_index": None, "uncertainty": None,
+                        "kind": "too few readings" if n < MIN_DAY_READINGS else "not fitted"})
+    return out
+
+
+def _cloudiness(base: Scenario, free: list[FreeParameter], layout1: Layout, res1: FitResult, day_log: RobotLog,
+                max_evaluations: int) -> tuple[Cloudiness, tuple[Layout, FitResult, LogModel] | None]:
+    """Stage two: the days' clear-sky indices fitted with the rest, then judged (docs/calibration.md)."""
+    turbidity = any(p.key == "weather.linke_turbidity" for p in free)
+    dates = local_dates(day_log, base.site.timezone)
+    names, n = np.unique(dates, return_counts=True)
+    counts = {str(d): int(c) for d, c in zip(names, n)}
+    usable = [d for d, c in counts.items() if c >= MIN_DAY_READINGS]
+    need = 2 if turbidity else 1
+    if len(usable) < need:
+        return Cloudiness("refused", f"the log has {len(usable)} day(s) with {MIN_DAY_READINGS} daytime readings or "
+                                     f"more; telling a cloudy day from a clear one{' with the turbidity fitted' if turbidity else ''} "
+                                     f"needs {need}", _days_of(Layout(free, 0, [], {}), res1, res1.x, counts)), None
+    layout = Layout(free, layout1.n_segments, usable, {})
+    values, factors, _ = layout1.parts(res1.x)
+    model = LogModel(base, layout, day_log)
+    res = fit(model, layout.vector(values, factors, np.full(len(usable), 0.9)), max_evaluations)
+    sd = _sd(res)
+    days = _days_of(layout, res, sd, counts)
+    cloudy = [d["date"] for d in days if d["kind"] == "cloudy"]
+    clear = [d["date"] for d in days if d["kind"] == "clear"]
+    fitted_turbidity = next((v for p, v in zip(free, layout.parts(res.x)[0]) if p.key == "weather.linke_turbidity"),
+                            None)
+    if not cloudy:
+        return Cloudiness("refused", f"no cloudy day among the log's {len(usable)} (each day's clear-sky index "
+                                     f"{CLOUDY_BELOW:g} or more): the clear sky explains the log, its turbidity "
+                                     f"fitted alone", days), None
+    if turbidity and not clear:
+        return Cloudiness("refused", f"no clear day among the log's {len(usable)} (each day's clear-sky index below "
+                                     f"{CLEAR_FROM:g}): the turbidity and the days' cloudiness cannot be told apart, "
+                                     f"and the turbidity fitted alone takes the clouds for haze", days), None
+    if fitted_turbidity is not None and fitted_turbidity > MAX_CLEAR_TURBIDITY:
+        return Cloudiness("refused", f"the clear days' Linke turbidity comes out {fitted_turbidity:.3g}, above a clear "
+                                     f"sky's {MAX_CLEAR_TURBIDITY:g}: no day of the log is clear, so the turbidity and "
+                                     f"the cloudiness cannot be told apart", days), None
+    return Cloudiness("fitted", f"{len(cloudy)} cloudy and {len(clear)} clear day(s) among the log's {len(usable)}",
+                      days), (layout, res, model)
+
+
 def calibrate(scenario: str | Path | Scenario, log: str | Path | RobotLog, overrides: Sequence[str] = (),
               keys: Sequence[str] | None = None, max_evaluations: int = 60) -> Calibration:
     """Fit the scenario's free parameters to a robot's log (module doc).
+
+    Stage one fits the scalar parameters (and the per-segment transmittance correction when
+    ``keys`` names :data:`CORRECTION_KEY`); stage two, on a clear-sky scenario (by default, or when
+    ``keys`` names :data:`CLOUD_KEY`), fits a clear-sky index per log day with them and keeps it only
+    if the log has cloudy days and, with the turbidity fitted, clear ones (:class:`Cloudiness`).
 
     Parameters
     ----------
@@ -334,9 +438,10 @@ def calibrate(scenario: str | Path | Scenario, log: str | Path | RobotLog, overr
     overrides : sequence of str
         ``--set key=value`` changes to the scenario before the fit.
     keys : sequence of str, optional
-        The parameters to fit (default: those of :data:`PARAMETERS` that apply).
+        The parameters to fit (default: those of :data:`PARAMETERS` that apply, and the days'
+        cloudiness under a clear sky).
     max_evaluations : int
-        At most this many evaluations of the model (each a power field over the log's days).
+        At most this many evaluations of the model in a stage (each a power field over the log's days).
 
     Returns
     -------
@@ -347,53 +452,63 @@ def calibrate(scenario: str | Path | Scenario, log: str | Path | RobotLog, overr
     ScenarioError
         A bad scenario, log or parameter; a log with no daylight.
     """
-    from scipy.optimize import least_squares
-
     source = str(scenario) if not isinstance(scenario, Scenario) else "<scenario>"
     base = load_scenario(scenario, list(overrides))
+    keys = list(keys) if keys else None
     free = free_parameters(base, keys, source)
+    with_correction = keys is not None and CORRECTION_KEY in keys
+    ask_clouds = (CLOUD_KEY in keys) if keys is not None else base.weather.model == "clearsky"
     if not isinstance(log, RobotLog):
         log = read_log(log, base)
-    scales = np.array([p.scale for p in free])
-    x0 = np.array([value_of(base, p.key) for p in free]) / scales
-    lo = np.array([p.lower for p in free]) / scales
-    hi = np.array([p.upper for p in free]) / scales
+    n_seg = correction_mod.n_segments(base.wire.length_m, base.canopy.transmittance_correction_segment_m) \
+        if with_correction else 0
+    start_factors = np.ones(n_seg)
+    if n_seg and base.canopy.transmittance_correction is not None:
+        start_factors = np.clip(np.asarray(base.canopy.transmittance_correction, dtype=float), 0.05, 5.0)
+    layout = Layout(free, n_seg, [], {})
+    x0 = layout.vector([value_of(base, p.key) for p in free], start_factors, [])
+    lo, hi = layout.bounds()
     x0 = np.clip(x0, lo, hi)
-
-    def scenario_at(x: np.ndarray) -> Scenario:
-        return load_scenario(base, {p.key: float(v) for p, v in zip(free, x * scales)})
 
     start = simulate_log(base, log)
     daytime = start.sun_elevation_deg > 0
     if not daytime.any():
         raise ScenarioError(log.source, "time", "the log has no reading in daylight: nothing to fit")
     day_log = log.subset(daytime)
-    evaluations = 0
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        nonlocal evaluations
-        evaluations += 1
-        return simulate_log(scenario_at(x), day_log).power_w - day_log.power_w
-
+    model = LogModel(base, layout, day_log)
     with _no_cache():
-        res = least_squares(residuals, x0, bounds=(lo, hi), method="trf", diff_step=1e-3, x_scale=1.0,
-                            max_nfev=max_evaluations)
-    cov = parameter_covariance(res.jac, res.fun, newey_west_lags(res.fun.size))
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * scales
-    fitted = res.x * scales
-    tol = 1e-6
-    params = [Fitted(p.key, float(x0[i] * scales[i]), float(fitted[i]),
-                     float(sd[i]) if np.isfinite(sd[i]) else None, p.lower, p.upper,
-                     bool(res.x[i] - lo[i] < tol or hi[i] - res.x[i] < tol)) for i, p in enumerate(free)]
-    calibrated = scenario_at(res.x)
-    final = simulate_log(calibrated, log)
+        res = fit(model, x0, max_evaluations)
+        evaluations = model.evaluations
+        cloudiness = Cloudiness("not asked", "--fit leaves it out" if keys is not None else
+                                f"the sky is weather.model: {base.weather.model}'s, not the clear sky's", [])
+        if ask_clouds:
+            cloudiness, second = _cloudiness(base, free, layout, res, day_log, max_evaluations)
+            if second is not None:
+                layout, res, model = second
+                evaluations += model.evaluations
+        sd = _sd(res)
+        values, factors, _ = layout.parts(res.x)
+        v_sd, f_sd, _ = layout.parts(sd)
+        x_start, _, _ = Layout(free, 0, [], {}).parts(x0[:len(free)])
+        tol = 1e-6
+        params = [Fitted(p.key, float(x_start[i]), float(values[i]),
+                         float(v_sd[i]) if np.isfinite(v_sd[i]) else None, p.lower, p.upper,
+                         bool(values[i] - p.lower < tol * p.scale or p.upper - values[i] < tol * p.scale))
+                  for i, p in enumerate(free)]
+        correction = None
+        if n_seg:
+            counts, _ = segment_weights(layout, base, day_log)
+            correction = Correction(base.canopy.transmittance_correction_segment_m, factors.copy(),
+                                    np.where(np.isfinite(f_sd), f_sd, np.nan), counts, start_factors)
+        calibrated = model.scenario_at(res.x)
+        final = simulate_log(calibrated, log)
     r_start = (start.power_w - log.power_w)[daytime]
     r_end = (final.power_w - log.power_w)[daytime]
-    return Calibration(parameters=params, scenario=calibrated,
-                       overrides={p.key: float(v) for p, v in zip(free, fitted)}, log=log, daytime=daytime,
-                       start_power_w=start.power_w, fitted_power_w=final.power_w, rmse_w=_rmse(r_end),
-                       start_rmse_w=_rmse(r_start), mean_logged_w=float(np.mean(log.power_w[daytime])),
-                       evaluations=evaluations, message=str(res.message))
+    return Calibration(parameters=params, scenario=calibrated, overrides=layout.overrides(res.x), log=log,
+                       daytime=daytime, start_power_w=start.power_w, fitted_power_w=final.power_w,
+                       rmse_w=_rmse(r_end), start_rmse_w=_rmse(r_start),
+                       mean_logged_w=float(np.mean(log.power_w[daytime])), evaluations=evaluations,
+                       message=res.message, correction=correction, cloudiness=cloudiness)
 
 
 def predicted_energy_wh(sc: Scenario, log: RobotLog) -> tuple[float, float]:

@@ -23,7 +23,7 @@ from ..config.loading import (PATH_KEYS, PVLIB_DATA_PREFIX, apply_override, pars
                               scenario_from_dict)
 from ..errors import ScenarioError
 from ..outputs.plots import pyplot
-from .calibration import Calibration
+from .calibration import PRIOR_READINGS, Calibration
 
 #: The files a calibration writes into its directory.
 FILES = ("calibrated.yaml", "calibration.json", "calibration.png")
@@ -43,7 +43,12 @@ def check_out(out_dir: Path) -> None:
                                                     f"choose another directory")
 
 
-def _significant(v: float, digits: int = 6) -> float:
+def _significant(v: Any, digits: int = 6) -> Any:
+    """``v`` (a number, or a list or mapping of numbers) to ``digits`` significant digits."""
+    if isinstance(v, dict):
+        return {k: _significant(x, digits) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_significant(x, digits) for x in v]
     return float(f"{v:.{digits}g}")
 
 
@@ -76,6 +81,12 @@ def _header(cal: Calibration, scenario_path: Path) -> str:
     for p in cal.parameters:
         sd = f" +- {p.uncertainty:.3g}" if p.uncertainty is not None else ""
         lines.append(f"#   {p.key}: {p.start:.6g} -> {p.fitted:.6g}{sd}{' (at its bound)' if p.at_bound else ''}")
+    if cal.correction is not None:
+        c = cal.correction
+        lines.append(f"#   canopy.transmittance_correction: {c.factors.size} segments of {c.segment_m:g} m, factors "
+                     f"{c.factors.min():.3g} to {c.factors.max():.3g}")
+    if cal.cloudiness is not None and cal.cloudiness.status != "not asked":
+        lines.append(f"#   cloudiness {cal.cloudiness.status}: {cal.cloudiness.reason}")
     lines.append(f"#   RMSE {cal.rmse_w * 1000:.1f} mW ({cal.relative_rmse:.1%} of the mean daytime reading), "
                  f"{cal.start_rmse_w * 1000:.1f} mW before; see calibration.json")
     return "\n".join(lines) + "\n"
@@ -98,6 +109,16 @@ def report(cal: Calibration, scenario_path: str, log_path: str) -> dict[str, Any
         "fit": {"rmse_w": cal.rmse_w, "relative_rmse": number(cal.relative_rmse), "start_rmse_w": cal.start_rmse_w,
                 "mean_logged_w": cal.mean_logged_w, "energy_error": number(cal.energy_error()),
                 "evaluations": cal.evaluations, "message": cal.message},
+        "transmittance_correction": None if cal.correction is None else {
+            "key": "canopy.transmittance_correction", "segment_m": cal.correction.segment_m,
+            "prior_readings": PRIOR_READINGS,
+            "segments": [{"from_m": i * cal.correction.segment_m, "start": float(cal.correction.start[i]),
+                          "fitted": float(f), "uncertainty": number(float(cal.correction.uncertainty[i])),
+                          "daytime_readings": int(cal.correction.readings[i])}
+                         for i, f in enumerate(cal.correction.factors)]},
+        "cloudiness": None if cal.cloudiness is None else {
+            "key": "weather.daily_clear_sky_index", "status": cal.cloudiness.status,
+            "reason": cal.cloudiness.reason, "days": cal.cloudiness.days},
         "uncertainty_note": "one standard deviation, from the Newey-West (HAC) sandwich covariance at the optimum "
                             "(see docs/calibration.md for how far to trust it)",
     }

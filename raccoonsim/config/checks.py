@@ -225,6 +225,19 @@ def cross_checks(sc: Scenario) -> list[tuple[str, str]]:
     plan_problem = _plan_size_problem(sc)
     if plan_problem:
         bad.append(plan_problem)
+    factors = sc.canopy.transmittance_correction
+    if factors is not None:
+        n_segments = int(np.ceil(sc.wire.length_m / sc.canopy.transmittance_correction_segment_m - 1e-9))
+        if len(factors) != n_segments:
+            bad.append(("canopy.transmittance_correction",
+                        f"{len(factors)} factors for {n_segments} segments: wire.length_m = {sc.wire.length_m:g} m in "
+                        f"segments of canopy.transmittance_correction_segment_m = "
+                        f"{sc.canopy.transmittance_correction_segment_m:g} m"))
+        if sc.canopy.source == "none":
+            bad.append(("canopy.transmittance_correction", "no trees (canopy.source: none) to correct"))
+    if sc.weather.daily_clear_sky_index and sc.weather.model != "clearsky":
+        bad.append(("weather.daily_clear_sky_index", f"applies to weather.model: clearsky only (this is "
+                                                     f"{sc.weather.model})"))
     if sc.weather.model == "file" and not sc.weather.path:
         bad.append(("weather.path", "weather.model is file: give the weather file's path"))
     if sc.canopy.source in ("file", "pointcloud"):

@@ -8,7 +8,9 @@
 The sky (clear, clouds, file) comes from :mod:`raccoonsim.environment.weather`, the open-sky plane of
 array from :mod:`raccoonsim.environment.solar`, the canopy factors from :mod:`raccoonsim.environment.canopy`: T the
 leaf-on beam transmittance, SVF the sky view, H the horizon view, and f the day's leaf
-factor (deciduous seasons; 1 for evergreens, taken at the day's middle). Perez's
+factor (deciduous seasons; 1 for evergreens, taken at the day's middle). With
+``canopy.transmittance_correction`` every T, SVF and H of a position is multiplied by its wire
+segment's factor (clipped at 1; :mod:`raccoonsim.environment.transmittance_correction`). Perez's
 circumsolar diffuse comes from around the sun and is shaded like the beam; the isotropic
 model has none. Ground-reflected light is ``albedo (1 - cos tilt) / 2`` times the light
 reaching the ground, approximated by the wire's mean beam transmittance and sky view (it is
@@ -33,6 +35,7 @@ the expression above, the same numbers to the bit.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass
 
@@ -42,6 +45,7 @@ import pvlib
 
 from . import canopy as canopy_mod
 from . import leaf_optics
+from . import transmittance_correction as correction_mod
 from ..hardware import optics as optics_mod
 from ..hardware import panel as panel_mod
 from . import solar
@@ -115,6 +119,7 @@ class PowerField:
         self.views = canopy_mod.sky_view_cached(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
         self.sky = weather_mod.Sky(sc, weather_seed)
+        self._weather_seed = weather_seed
         self.leaves = leaf_optics.LeafOptics.from_canopy(sc.canopy)
         p = sc.panel
         self.iam = optics_mod.iam_function(p.iam_model, p.iam_refractive_index, p.iam_ar_refractive_index,
@@ -124,11 +129,36 @@ class PowerField:
         self.band_weights = optics_mod.band_weights(p.spectral_response)
         #: black leaves and no cover model: the black-leaf expression (module doc)
         self.black = self.leaves.is_black and self.iam is None
+        factors = sc.canopy.transmittance_correction
+        #: the correction factor at each position (``canopy.transmittance_correction``), None without one
+        self.correction: np.ndarray | None = None if factors is None else correction_mod.factors_at(
+            np.asarray(factors, dtype=float), sc.canopy.transmittance_correction_segment_m, self.positions_m)
         self._chunk: dict[int, tuple] = {}  # day -> (sun, poa, starts, centres) of the chunk being handed out
 
     def close(self) -> None:
         """Save newly computed shading bins to the cache."""
         self.shading.save()
+
+    def with_correction(self, factors: np.ndarray | None) -> "PowerField":
+        """The same stand and sky with another ``canopy.transmittance_correction`` (its segments'
+        factors, the scenario's segment length; None: none), without building the canopy again."""
+        return self._variant(correction=None if factors is None else correction_mod.factors_at(
+            np.asarray(factors, dtype=float), self.sc.canopy.transmittance_correction_segment_m, self.positions_m))
+
+    def _variant(self, **changes) -> "PowerField":
+        """A shallow copy with ``changes`` to its attributes and no sky chunk handed out yet."""
+        other = copy.copy(self)
+        vars(other).update(changes, _chunk={})
+        return other
+
+    def with_sky(self, sc: Scenario) -> "PowerField":
+        """The same stand under the sky of ``sc`` (its ``weather`` section; the same wire, canopy and
+        grid), without building the canopy again."""
+        return self._variant(sc=sc, sky=weather_mod.Sky(sc, self._weather_seed))
+
+    def _corrected(self, t: np.ndarray, exponent: float = 1.0) -> np.ndarray:
+        """A transmittance or view with the correction (module :mod:`.transmittance_correction`)."""
+        return t if self.correction is None else correction_mod.corrected(t, self.correction, exponent)
 
     @property
     def total_steps(self) -> int:
@@ -197,8 +227,8 @@ class PowerField:
                t0_s: float, starts: pd.DatetimeIndex | None) -> DayField:
         sc = self.sc
         f = self.leaf_factor(centres)
-        svf = self.views.fraction(f)
-        hor = self.views.horizon(f)
+        svf = self._corrected(self.views.fraction(f))
+        hor = self._corrected(self.views.horizon(f))
         ground = sc.panel.tilt_deg > 0 and sc.weather.albedo > 0
         n_t, n_x = len(centres), self.positions_m.size
         # rows with no light at all (night): the panel model at zero irradiance, computed once
@@ -221,6 +251,7 @@ class PowerField:
         for b in range(0, lit.size, self.BLOCK_ROWS):
             rows = lit[b:b + self.BLOCK_ROWS]
             t_beam = self.shading.lookup(sun.azimuth_deg[rows], sun.elevation_deg[rows], f)  # (rows, n_x)
+            t_beam = self._corrected(t_beam)
             if not self.black:
                 e_poa = self._scattering_poa(sun, poa, rows, t_beam, aoi, bands, ground)
                 tmp = np.empty_like(e_poa)
@@ -294,7 +325,7 @@ class PowerField:
             if weights is not None:
                 self.band_weights = tuple(weights)
             ground = self.sc.panel.tilt_deg > 0 and self.sc.weather.albedo > 0
-            t_black = self.shading.lookup(sun.azimuth_deg, sun.elevation_deg, f)
+            t_black = self._corrected(self.shading.lookup(sun.azimuth_deg, sun.elevation_deg, f))
             total = self._scattering_poa(sun, poa, rows, t_black, aoi, self._bands(f), ground)
             beam = (poa.beam_w_m2 + poa.circumsolar_w_m2) * optics_mod.beam_iam(self.iam, aoi)
             beam_t = leaf_optics.power_transmittance(t_black, self.leaves.direct_exponent)
@@ -311,7 +342,8 @@ class PowerField:
         """Per band: (weight, exponent p_b, sky view SVF_b, horizon view H_b) with leaf factor ``f``."""
         out = []
         for w, p in zip(self.band_weights, self.leaves.exponents):
-            out.append((w, p, self.views.fraction(f * p), self.views.horizon(f * p)))
+            out.append((w, p, self._corrected(self.views.fraction(f * p), p),
+                        self._corrected(self.views.horizon(f * p), p)))
         return out
 
     def _scattering_poa(self, sun: solar.SunSky, poa: solar.PlaneOfArray, rows: np.ndarray, t_black: np.ndarray,

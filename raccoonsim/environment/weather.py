@@ -152,6 +152,12 @@ class Sky:
         if self.model == "clearsky":
             ghi, dni = ghi_cs, dni_cs
             dhi = cs["dhi"].to_numpy(dtype=float)
+            if sc.weather.daily_clear_sky_index:
+                k = daily_index_at(centres, sc.weather.daily_clear_sky_index, sc.site.timezone)
+                cloudy = k < 1.0
+                if cloudy.any():
+                    g, b, d = cloudy_day_sky(k, ghi_cs, dni_cs, zenith, sc.weather.clouds.overcast_index)
+                    ghi, dni, dhi = np.where(cloudy, g, ghi), np.where(cloudy, b, dni), np.where(cloudy, d, dhi)
         else:
             if self.model == "clouds":
                 bounds = list(day_starts or [0]) + [n]
@@ -324,6 +330,65 @@ def _compose(kt: np.ndarray, kb: np.ndarray, ghi_cs: np.ndarray, dni_cs: np.ndar
         dni = np.where(dni * cosz > ghi, np.where(cosz > 0, ghi / cosz, 0.0), dni)
     dhi = np.maximum(ghi - dni * cosz, 0.0)
     return ghi, dni, dhi
+
+
+def daily_index_at(centres: pd.DatetimeIndex, index_by_date: dict[str, float], timezone: str) -> np.ndarray:
+    """The clear-sky index of ``weather.daily_clear_sky_index`` at each time: its local date's, 1 if not listed.
+
+    Parameters
+    ----------
+    centres : pandas.DatetimeIndex
+        Tz-aware times.
+    index_by_date : dict
+        ``YYYY-MM-DD`` (local date at the site) -> clear-sky index [-].
+    timezone : str
+        The site's IANA time zone.
+
+    Returns
+    -------
+    numpy.ndarray
+        The index at each time [-].
+    """
+    dates = centres.tz_convert(timezone).strftime("%Y-%m-%d")
+    return np.asarray(pd.Series(dates).map(index_by_date).fillna(1.0), dtype=float)
+
+
+def cloudy_day_sky(k: np.ndarray, ghi_cs: np.ndarray, dni_cs: np.ndarray, zenith_deg: np.ndarray,
+                   overcast_index: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sky of a day with clear-sky index k: a mix of clear sky and overcast.
+
+    The two states of the sun seen and the sun hidden (the two-state model of Morf 2011, Solar
+    Energy 85(7), doi:10.1016/j.solener.2011.03.018, with the cloud model's overcast index for
+    the hidden sun): a day a fraction phi clear and 1 - phi overcast (all diffuse, GHI =
+    k_o GHI_cs) has
+
+        k = phi + (1 - phi) k_o,   phi = clip((k - k_o) / (1 - k_o), 0, 1)
+        GHI = k GHI_cs,   DNI = phi DNI_cs,   DHI = GHI - DNI cos(zenith)   (>= 0)
+
+    so k = 1 is the clear sky and k <= k_o all diffuse.
+
+    Parameters
+    ----------
+    k : numpy.ndarray
+        Clear-sky index of each time's day, 0 to 1 [-].
+    ghi_cs, dni_cs : numpy.ndarray
+        The clear sky's global horizontal and direct normal irradiance [W/m2].
+    zenith_deg : numpy.ndarray
+        The sun's zenith [deg].
+    overcast_index : float
+        k_o, the overcast sky's clear-sky index (``weather.clouds.overcast_index``) [-].
+
+    Returns
+    -------
+    ghi, dni, dhi : numpy.ndarray
+        [W/m2].
+    """
+    k = np.asarray(k, dtype=float)
+    phi = np.clip((k - overcast_index) / (1.0 - overcast_index), 0.0, 1.0) if overcast_index < 1 else (k >= 1) * 1.0
+    ghi = k * np.asarray(ghi_cs, dtype=float)
+    dni = phi * np.asarray(dni_cs, dtype=float)
+    cosz = np.maximum(np.cos(np.radians(zenith_deg)), 0.0)
+    return ghi, dni, np.maximum(ghi - dni * cosz, 0.0)
 
 
 def decompose_dni(ghi: np.ndarray, zenith_deg: np.ndarray, times: pd.DatetimeIndex, model: str) -> np.ndarray:

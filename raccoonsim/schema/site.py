@@ -313,6 +313,12 @@ class Weather(Section):
                              "Unset: drawn from the scenario's `seed`. Setting it changes the weather only, "
                              "never the stand or the sensor noise: `raccoonsim survival` sets it per replicate.",
                              ge=0)
+    daily_clear_sky_index: dict[str, float] | None = param(
+        None, "-", "-",
+        "`model: clearsky`: a clear-sky index k per local date (`YYYY-MM-DD: k`, 0.05 to 1) for cloudy days; each "
+        "such day is a mix of clear sky and overcast, GHI = k GHI_cs with the beam a fraction "
+        "(k - clouds.overcast_index) / (1 - clouds.overcast_index) of the clear sky's (docs/model.md). Dates not "
+        "listed are clear. What `raccoonsim calibrate` fits from a log that spans cloudy days. Unset: every day clear.")
     clouds: Clouds = Field(default_factory=Clouds)
     marine_layer: MarineLayer = Field(default_factory=MarineLayer)
 
@@ -322,6 +328,23 @@ class Weather(Section):
         if isinstance(v, list) and not v:
             raise ValueError("an empty list of weather files")
         return v
+
+    @field_validator("daily_clear_sky_index", mode="before")
+    @classmethod
+    def _dates(cls, v: Any) -> Any:
+        if not isinstance(v, dict):
+            return v
+        out = {}
+        for key, k in v.items():
+            text = key.isoformat() if isinstance(key, dt.date) else str(key)
+            try:
+                day = dt.date.fromisoformat(text)
+            except ValueError:
+                raise ValueError(f"{text!r} is not a date YYYY-MM-DD") from None
+            if isinstance(k, bool) or not isinstance(k, (int, float)) or not 0.05 <= float(k) <= 1.0:
+                raise ValueError(f"{day.isoformat()}: the clear-sky index {k!r} is not a number in 0.05 to 1")
+            out[day.isoformat()] = float(k)
+        return out
 
     @field_validator("csv_timezone")
     @classmethod

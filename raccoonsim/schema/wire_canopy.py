@@ -15,6 +15,8 @@ from .geometry import catenary_length_m
 
 #: ``MM-DD``, as a deciduous canopy's dates are written
 _MONTH_DAY = re.compile(r"[0-9]{2}-[0-9]{2}")
+#: the largest factor of ``canopy.transmittance_correction``
+MAX_TRANSMITTANCE_CORRECTION = 10.0
 
 
 class Wire(Section):
@@ -214,6 +216,28 @@ class Canopy(Section):
     leaf_off_fraction: float = param(0.2, "-", "assumption: woody area index ~20 % of leaf-on plant area (Breda 2003)",
                                      "Fraction of the leaf-on optical depth left in bare crowns (branches, twigs).",
                                      ge=0, le=1)
+
+    transmittance_correction: list[float] | None = param(
+        None, "-", "-",
+        "Factors c_k, one per wire segment of `transmittance_correction_segment_m` from anchor A (the last may be "
+        "shorter), that multiply the canopy's transmittance seen from the wire's positions in the segment: the beam "
+        "transmittance and the sky and horizon views (docs/model.md); what `raccoonsim calibrate --fit "
+        "canopy.transmittance_correction` fits from a log. Unset: no correction.")
+    transmittance_correction_segment_m: float = param(
+        2.0, "m", "assumption: a few positions of the field, shorter than a crown",
+        "Length of the wire segments of `transmittance_correction`.", gt=0, le=500)
+
+    @field_validator("transmittance_correction")
+    @classmethod
+    def _factors(cls, v: list[float] | None) -> list[float] | None:
+        if v is None:
+            return v
+        if not v:
+            raise ValueError("an empty list of factors (leave the key unset for no correction)")
+        for i, c in enumerate(v):
+            if not 0.0 <= c <= MAX_TRANSMITTANCE_CORRECTION:
+                raise ValueError(f"factor {i} is {c:g}: each factor lies in 0 to {MAX_TRANSMITTANCE_CORRECTION:g}")
+        return v
 
     @field_validator("leaf_fall_start", "leaf_fall_end", "leaf_out_start", "leaf_out_end")
     @classmethod
