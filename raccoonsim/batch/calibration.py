@@ -17,6 +17,11 @@ time with :meth:`~raccoonsim.environment.field.PowerField.day`), taken at the lo
 interpolated along the wire as the engine does (:class:`raccoonsim.power.wire_field.FieldAlongWire`),
 then, for a ``panel_power_w`` log, through the tracker and the INA219's mean reading
 (:mod:`raccoonsim.hardware.mppt`, :func:`raccoonsim.hardware.sensors.mean_power_reading_w`).
+Besides the scalar keys, two vectors (:mod:`raccoonsim.batch.calibration_model`): a transmittance
+correction per wire segment (``canopy.transmittance_correction``, with a prior towards 1) when
+asked for, and, on a clear-sky scenario, a second stage that fits each log day's clear-sky index
+(``weather.daily_clear_sky_index``) and keeps it only if the log has cloudy days and clear ones
+(:class:`Cloudiness` says why not otherwise).
 The parameters' uncertainty is the sandwich covariance at the optimum (:func:`parameter_covariance`,
 Newey & West 1987): the plain Gauss-Newton s^2 (J^T J)^-1 takes the readings as equally noisy and
 independent, and a log's are neither (docs/calibration.md).
@@ -382,8 +387,9 @@ def _days_of(layout: Layout, res: FitResult, sd: np.ndarray, counts: dict[str, i
 
 
 def _cloudiness(base: Scenario, free: list[FreeParameter], layout1: Layout, res1: FitResult, day_log: RobotLog,
-                max_evaluations: int) -> tuple[Cloudiness, tuple[Layout, FitResult, LogModel] | None]:
-    """Stage two: the days' clear-sky indices fitted with the rest, then judged (docs/calibration.md)."""
+                max_evaluations: int) -> tuple[Cloudiness, tuple[Layout, FitResult, LogModel] | None, int]:
+    """Stage two: the days' clear-sky indices fitted with the rest, then judged (docs/calibration.md).
+    Returns the verdict, the stage's fit if kept, and its evaluations of the model."""
     turbidity = any(p.key == "weather.linke_turbidity" for p in free)
     dates = local_dates(day_log, base.site.timezone)
     names, n = np.unique(dates, return_counts=True)
@@ -391,9 +397,10 @@ def _cloudiness(base: Scenario, free: list[FreeParameter], layout1: Layout, res1
     usable = [d for d, c in counts.items() if c >= MIN_DAY_READINGS]
     need = 2 if turbidity else 1
     if len(usable) < need:
+        fitted = " with the turbidity fitted" if turbidity else ""
         return Cloudiness("refused", f"the log has {len(usable)} day(s) with {MIN_DAY_READINGS} daytime readings or "
-                                     f"more; telling a cloudy day from a clear one{' with the turbidity fitted' if turbidity else ''} "
-                                     f"needs {need}", _days_of(Layout(free, 0, [], {}), res1, res1.x, counts)), None
+                                     f"more; telling a cloudy day from a clear one{fitted} needs {need}",
+                          _days_of(Layout(free, 0, [], {}), res1, res1.x, counts)), None, 0
     layout = Layout(free, layout1.n_segments, usable, {})
     values, factors, _ = layout1.parts(res1.x)
     model = LogModel(base, layout, day_log)
@@ -407,17 +414,17 @@ def _cloudiness(base: Scenario, free: list[FreeParameter], layout1: Layout, res1
     if not cloudy:
         return Cloudiness("refused", f"no cloudy day among the log's {len(usable)} (each day's clear-sky index "
                                      f"{CLOUDY_BELOW:g} or more): the clear sky explains the log, its turbidity "
-                                     f"fitted alone", days), None
+                                     f"fitted alone", days), None, model.evaluations
     if turbidity and not clear:
         return Cloudiness("refused", f"no clear day among the log's {len(usable)} (each day's clear-sky index below "
                                      f"{CLEAR_FROM:g}): the turbidity and the days' cloudiness cannot be told apart, "
-                                     f"and the turbidity fitted alone takes the clouds for haze", days), None
+                                     f"and the turbidity fitted alone takes the clouds for haze", days), None, model.evaluations
     if fitted_turbidity is not None and fitted_turbidity > MAX_CLEAR_TURBIDITY:
         return Cloudiness("refused", f"the clear days' Linke turbidity comes out {fitted_turbidity:.3g}, above a clear "
                                      f"sky's {MAX_CLEAR_TURBIDITY:g}: no day of the log is clear, so the turbidity and "
-                                     f"the cloudiness cannot be told apart", days), None
+                                     f"the cloudiness cannot be told apart", days), None, model.evaluations
     return Cloudiness("fitted", f"{len(cloudy)} cloudy and {len(clear)} clear day(s) among the log's {len(usable)}",
-                      days), (layout, res, model)
+                      days), (layout, res, model), model.evaluations
 
 
 def calibrate(scenario: str | Path | Scenario, log: str | Path | RobotLog, overrides: Sequence[str] = (),
@@ -482,10 +489,10 @@ def calibrate(scenario: str | Path | Scenario, log: str | Path | RobotLog, overr
         cloudiness = Cloudiness("not asked", "--fit leaves it out" if keys is not None else
                                 f"the sky is weather.model: {base.weather.model}'s, not the clear sky's", [])
         if ask_clouds:
-            cloudiness, second = _cloudiness(base, free, layout, res, day_log, max_evaluations)
+            cloudiness, second, more = _cloudiness(base, free, layout, res, day_log, max_evaluations)
+            evaluations += more
             if second is not None:
                 layout, res, model = second
-                evaluations += model.evaluations
         sd = _sd(res)
         values, factors, _ = layout.parts(res.x)
         v_sd, f_sd, _ = layout.parts(sd)

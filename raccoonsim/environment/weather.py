@@ -7,6 +7,10 @@ kept beyond the day asked for.
 Clear sky
     Ineichen & Perez (2002) through pvlib, with ``weather.linke_turbidity``.
 
+Cloudy days of the clear sky (``weather.daily_clear_sky_index``)
+    A local date's clear-sky index k makes that day a mix of clear sky and overcast:
+    :func:`cloudy_day_sky` (what ``raccoonsim calibrate`` fits from a log that spans cloudy days).
+
 Weather files (``weather.model: file``)
     Read by :mod:`.weather_files` (TMY3, TMY2 and EPW with ``pvlib.iotools``, or a plain
     CSV), each record the mean over its interval. Where the file has GHI only, pvlib's Erbs
