@@ -404,7 +404,7 @@ def _cloudiness(base: Scenario, free: list[FreeParameter], layout1: Layout, res1
     layout = Layout(free, layout1.n_segments, usable, {})
     values, factors, _ = layout1.parts(res1.x)
     model = LogModel(base, layout, day_log)
-    res = fit(model, layout.vector(values, factors, np.full(len(usable), 0.9)), max_evaluations)
+    res = fit(model, layout.vector(values, factors, np.full(len(usable), 0.99)), max_evaluations)
     sd = _sd(res)
     days = _days_of(layout, res, sd, counts)
     cloudy = [d["date"] for d in days if d["kind"] == "cloudy"]

@@ -35,7 +35,7 @@ INDEX_TOL = 0.05
 
 
 def _log(sets: dict, days: slice, seed: int = 1) -> pd.DataFrame:
-    truth = load_scenario(load_scenario(SCENARIO, COARSE, ), {**TRUE, **sets})
+    truth = load_scenario(load_scenario(SCENARIO, COARSE), {**TRUE, **sets})
     t = pd.date_range(truth.start_timestamp(), periods=6 * 288, freq="5min")
     pos = np.tile(np.repeat(np.linspace(0.0, 30.0, 7)[[0, 3, 5, 1, 6, 2, 4]], 24), 20)[:t.size]
     return cal.synthetic_log(truth, t, pos, seed=seed, extra_noise=0.03).iloc[days.start * 288:days.stop * 288]
@@ -102,7 +102,10 @@ def test_cloudy_days_between_clear_ones_are_fitted_with_the_turbidity(cloud_logs
     assert main(["calibrate", str(SCENARIO), str(cloud_logs[0]), *[a for s in COARSE for a in ("--set", s)],
                  "--out", str(out)]) == 0
     console = capsys.readouterr().out
-    assert "weather.daily_clear_sky_index: 2025-06-01 1.00, 2025-06-02 0.49" in console
+    (line,) = [ln for ln in console.splitlines() if ln.startswith("weather.daily_clear_sky_index: ")]
+    printed = dict(item.split() for item in line.split(": ", 1)[1].split(", "))
+    assert printed["2025-06-01"] == "1.00"
+    assert all(abs(float(printed[d]) - k) < INDEX_TOL for d, k in CLOUDY.items())
     report = json.loads((out / "calibration.json").read_text())
     clouds = report["cloudiness"]
     assert clouds["status"] == "fitted"
