@@ -240,10 +240,14 @@ def run_stretch(state: BatteryState, power_w, dt_s, p: BatteryParams,
 _ONE = np.ones(1)
 
 
-def probe(st: BatteryState, power_w: float, dt_s: float, p: BatteryParams, v_floor: float) -> str:
+def probe(st: BatteryState, power_w: float, dt_s: float, p: BatteryParams, v_floor: float,
+          r0: StepResult | None = None) -> str:
     """Why a stretch from ``st`` whose first step requests ``power_w`` over ``dt_s`` would stop
-    at that step ("" if it may not): one scalar step, checked as ``run_stretch`` checks it."""
-    r0 = battery_step(st, power_w, dt_s, p, v_floor=v_floor)
+    at that step ("" if it may not): one scalar step, checked as ``run_stretch`` checks it.
+    ``r0``: that step's result, if the caller has it (``battery.step(st, power_w, dt_s, p,
+    v_floor=v_floor)``)."""
+    if r0 is None:
+        r0 = battery_step(st, power_w, dt_s, p, v_floor=v_floor)
     if not r0.feasible or r0.limited or r0.state.charging_enabled != st.charging_enabled:
         return "infeasible" if not r0.feasible else r0.limit if r0.limited else "enable"
     # the step at SOC 0 (self-discharge clamped, e.g. a browned-out pack at night): the

@@ -30,6 +30,8 @@ class PanelChain:
         # row and position or the dark)
         self._tracked_last = (math.nan, 0.0)
         self._vmp_last = (math.nan, 0.0)
+        # the whole chain for the last scalar light asked (the dark repeats row after row)
+        self._call_last: tuple[float, tuple, float] = (math.nan, (), 0.0)
 
     def tracked_w(self, available_w: float) -> float:
         """Settled MPPT panel power [W] for the available MPP power ``available_w`` [W] (memoised)."""
@@ -59,18 +61,30 @@ class PanelChain:
             loss [W] and the charger's output toward the battery [W].
         """
         tracker = self.mppt
-        scalar = np.ndim(available) == 0
+        if type(available) is float or np.ndim(available) == 0:
+            last = self._call_last
+            # the same float, its sign of zero included (a pure function of it: the same results)
+            if available == last[0] and (available != 0.0 or math.copysign(1.0, available) == last[2]):
+                return last[1]
+            out = self._scalar(available)
+            self._call_last = (available, out, math.copysign(1.0, available) if available == 0.0 else 0.0)
+            return out
         panel = mppt_mod.tracked_power_at_w(available, tracker)
-        if scalar:
-            panel = float(panel)
-            v_panel = float(tracker.panel_voltage_at(available)) if panel > 0 else 0.0
-        else:
-            panel = np.asarray(panel, dtype=float)
-            v_panel = np.where(panel > 0, np.asarray(tracker.panel_voltage_at(available), dtype=float), 0.0)
+        panel = np.asarray(panel, dtype=float)
+        v_panel = np.where(panel > 0, np.asarray(tracker.panel_voltage_at(available), dtype=float), 0.0)
         # the shunt dissipates part of the power passing through it, never more (its I^2 R at a
         # panel current the tracker could not reach would exceed it): the charger's input is >= 0
         shunt = sensors.shunt_loss_w(panel, v_panel, self.sensor_params)
-        shunt = min(shunt, panel) if scalar else np.minimum(shunt, panel)
+        shunt = np.minimum(shunt, panel)
+        return panel, v_panel, shunt, mppt_mod.battery_side_w(panel - shunt, tracker.charger_efficiency)
+
+    def _scalar(self, available) -> tuple:
+        """:meth:`__call__` for one light [W] (the same expressions on floats)."""
+        tracker = self.mppt
+        panel = float(mppt_mod.tracked_power_at_w(available, tracker))
+        v_panel = float(tracker.panel_voltage_at(available)) if panel > 0 else 0.0
+        shunt = sensors.shunt_loss_w(panel, v_panel, self.sensor_params)
+        shunt = min(shunt, panel)
         return panel, v_panel, shunt, mppt_mod.battery_side_w(panel - shunt, tracker.charger_efficiency)
 
     def charger_loss_w(self, panel_w, shunt_w):

@@ -67,7 +67,7 @@ class LookAhead:
         if n < self.MIN_ROWS:
             return False
         day = b.recorder.day_field_at(k0)
-        rows = np.arange(k0, k_end) - day.day * spd
+        row0 = k0 - day.day * spd
         j, w = b.wire_field.weights(b.position_m)
         pv = day.pv_mpp_w
         logic_w = b.logic_w + b.payload_w if b.alive else 0.0
@@ -75,10 +75,13 @@ class LookAhead:
         floor = b.buck.min_input_v if b.alive else 0.0
         # the first row alone first (one scalar step): a stretch not smooth from its start
         # (a pack at SOC 0, a CC/CV phase) is not worth the day's arrays
-        charge0 = b.chain(float(b.wire_field.rows_at(pv, rows[0], j, w)))[3]
-        if probe(b.bstate, charge0 - draw, step, b.battery_params, floor):
+        charge0 = b.chain(float(b.wire_field.rows_at(pv, row0, j, w)))[3]
+        power0 = charge0 - draw
+        r0 = b.stepwise.step(b.bstate, power0, step, b.battery_params, floor)
+        if probe(b.bstate, power0, step, b.battery_params, floor, r0):
             b.smooth = False  # a limit binds right away: step by step until it no longer does
             return False
+        rows = np.arange(row0, row0 + n)
         available = b.wire_field.rows_at(pv, rows, j, w)
         panel, v_panel, shunt, charge = b.chain(available)
         res = run_stretch(b.bstate, charge - draw, step, b.battery_params, v_floor=floor)
@@ -114,16 +117,20 @@ class LookAhead:
         b.min_soc = min(b.min_soc, float(res.soc[sl].min()))
         b.min_voltage_v = min(b.min_voltage_v, float(v_low.min()))
         recorder = b.recorder
-        for i in range(a.done, upto):  # the rows, as the scalar path writes them
-            r = recorder.row
-            r.e_pv = a.available[i] * step
-            r.e_harv = a.panel[i] * step
-            r.e_load = a.logic_w * step
-            r.e_batt = res.power_w[i] * step
-            r.v_min = v_low[i - a.done]
-            b.soc = float(res.soc[i])
-            b.t_s = (a.k0 + i + 1) * step
-            recorder.finish_row(a.k0 + i, b.position_at(b.t_s), b.soc, b.state_label, b.alive)
+        # the rows, as the scalar path writes them (its row sums, e = P step, over the step);
+        # the first continues the recorder's row in progress (its motor terms: none after a
+        # row's close), the others start from fresh sums
+        r = recorder.row
+        e_motor = np.zeros(n)
+        e_duty = np.zeros(n)
+        e_motor[0], e_duty[0] = r.e_motor, r.e_duty
+        k = np.arange(a.k0 + a.done, a.k0 + upto)
+        b.t_s = (a.k0 + upto) * step
+        recorder.write_rows(k, k * step, b.position_at(b.t_s), (a.available[sl] * step) / step,
+                            (a.panel[sl] * step) / step, np.full(n, (a.logic_w * step) / step), e_motor / step,
+                            e_duty / step, (res.power_w[sl] * step) / step, v_low, res.soc[sl], b.state_label,
+                            b.alive)
+        recorder.row = type(r)()
         b.bstate = res.state if upto == res.k_stop else res.step_result(upto - 1).state
         b.soc = b.bstate.soc
         self.rows_integrated += n

@@ -98,7 +98,7 @@ class DayRecorder:
         c["soc"][j] = soc
         c["state"][j] = state
         c["alive"][j] = alive
-        last = j if np.ndim(j) == 0 else (j[-1] if len(j) else -1)
+        last = j if type(j) is int or np.ndim(j) == 0 else (j[-1] if len(j) else -1)
         if last == self.day.n_steps - 1:
             self._close_day()
 

@@ -15,11 +15,44 @@ on the same pieces, to round-off: ``tests/power/test_integrators.py`` checks it.
 
 from __future__ import annotations
 
+import math
+
 from ..hardware import battery as bat
 from .chain import back_off
 
 
 EPS_S = 1e-6  # [s] event-time round-off; simulated times stay below 3.2e8 s (ulp 6e-8 s)
+
+
+def _same(a: float, b: float) -> bool:
+    """The same float (a zero's sign included: a step's outputs carry it)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+class LastStep:
+    """:func:`raccoonsim.hardware.battery.step`, memoised for its last arguments.
+
+    The step is a pure function of the pack's state (a frozen object, compared by identity and
+    held here), the requested power, the step length, the parameters and the floor. The
+    look-ahead's probe of a row and the step-by-step path's step of the same row ask for the
+    same step where the probe finds the stretch cannot start (a browned-out pack at SOC 0 all
+    night): the second is the first's result.
+    """
+
+    def __init__(self):
+        self._args: tuple | None = None
+        self._result: bat.StepResult | None = None
+
+    def __call__(self, state: bat.BatteryState, power_w: float, dt_s: float, p: bat.BatteryParams,
+                 v_floor: float) -> bat.StepResult:
+        a = self._args
+        if (a is not None and a[0] is state and a[3] is p and _same(a[1], power_w) and a[2] == dt_s and type(a[2]) is type(dt_s)
+                and _same(a[4], v_floor)):
+            return self._result
+        res = bat.step(state, power_w, dt_s, p, v_floor=v_floor)
+        self._args = (state, power_w, dt_s, p, v_floor)
+        self._result = res
+        return res
 
 
 class Stepwise:
@@ -29,6 +62,7 @@ class Stepwise:
     def __init__(self, bus):
         """``bus``: the :class:`raccoonsim.power.bus.PowerBus` whose state this integrates."""
         self.bus = bus
+        self.step = LastStep()
 
     def battery_step(self, charge_w: float, logic_w: float, motor_w: float, dt_s: float):
         """One battery step with the loads that can run; returns (result, logic_w, motor_w) run.
@@ -47,7 +81,7 @@ class Stepwise:
         for logic, motor in loads:
             draw = b.loads.draw_w(logic, motor)
             floor = max(b.boost.min_input_v if motor > 0 else 0.0, b.buck.min_input_v if logic > 0 else 0.0)
-            res = bat.step(b.bstate, charge_w - draw, dt_s, b.battery_params, v_floor=floor)
+            res = self.step(b.bstate, charge_w - draw, dt_s, b.battery_params, floor)
             if res.feasible:
                 return res, logic, motor
         raise RuntimeError("internal: a battery step without loads must be feasible")

@@ -14,6 +14,9 @@ would change the last digit of some results, so each is pinned to the others by
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
+
 import numpy as np
 
 
@@ -27,6 +30,8 @@ class FieldAlongWire:
         if pos.size < 2 or pos[0] != 0.0 or np.abs(np.diff(pos) - self.spacing_m).max() > 1e-9 * max(self.spacing_m,
                                                                                                         1.0):
             raise ValueError("internal: the field's positions must be evenly spaced from 0")
+        self._pos_list = [float(v) for v in pos]
+        self._weights_last: tuple = (math.nan, 0, 0.0)  # the last float position and its (j, w)
 
     def at(self, row: np.ndarray, x_m: float) -> float:
         """The row's power [W] at ``x_m``: row[j] + (row[j+1] - row[j]) (u - j), u = x / spacing."""
@@ -45,7 +50,21 @@ class FieldAlongWire:
         return float(np.interp(x_m, self.positions_m, row))
 
     def weights(self, x_m):
-        """The left position's index j and the weight w of the right one at ``x_m`` (float or array)."""
+        """The left position's index j and the weight w of the right one at ``x_m`` (float or array).
+
+        A float gets the same searches and arithmetic on floats (memoised: the robot holds still).
+        """
+        if type(x_m) is float:
+            last = self._weights_last
+            if x_m == last[0]:
+                return last[1], last[2]
+            pl = self._pos_list
+            j = bisect_right(pl, x_m) - 1
+            j = 0 if j < 0 else (len(pl) - 2 if j > len(pl) - 2 else j)
+            w = (x_m - pl[j]) / (pl[j + 1] - pl[j])
+            w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+            self._weights_last = (x_m, j, w)
+            return j, w
         pos = self.positions_m
         j = np.clip(np.searchsorted(pos, x_m, side="right") - 1, 0, len(pos) - 2)
         w = np.clip((x_m - pos[j]) / (pos[j + 1] - pos[j]), 0.0, 1.0)

@@ -39,3 +39,16 @@ def test_at_the_positions_themselves_each_form_gives_the_row(field):
 def test_uneven_positions_are_refused():
     with pytest.raises(ValueError, match="evenly spaced"):
         FieldAlongWire(np.array([0.0, 1.0, 3.0]))
+
+
+def test_a_float_position_gets_the_weights_of_the_array_form_to_the_bit(field):
+    f, rows = field
+    pos = f.positions_m
+    xs = np.concatenate([np.random.default_rng(5).uniform(-1.0, pos[-1] + 1.0, 500), pos, pos + 1e-12,
+                         pos - 1e-12, [0.0, pos[-1]]])
+    j_arr, w_arr = f.weights(xs)
+    for x, ja, wa in zip(xs, j_arr, w_arr):
+        for _ in range(2):  # computed, then memoised
+            j, w = f.weights(float(x))
+            assert j == ja and np.float64(w).tobytes() == wa.tobytes()
+            assert f.rows_at(rows, 2, j, w).tobytes() == f.rows_at(rows, 2, ja, wa).tobytes()
