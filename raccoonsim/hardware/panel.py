@@ -17,9 +17,11 @@ Sources
 from __future__ import annotations
 
 import functools
+import logging
 
 import numpy as np
 
+from ..cache import cached_arrays, package_version
 from ..schema.catalogs import cec_database
 from ..schema.scenario import Panel
 
@@ -185,9 +187,24 @@ def relative_efficiency(e_w_m2: np.ndarray, params: dict[str, float], temperatur
     return p / (e / 1000.0 * p_ref)
 
 
+#: the version of :func:`relative_efficiency`'s algorithm, part of the low-light table's cache key
+LOW_LIGHT_ALGORITHM_VERSION = 1
+
+
 @functools.lru_cache(maxsize=16)
 def _low_light_table(module: str) -> np.ndarray:
-    return relative_efficiency(LOW_LIGHT_GRID_W_M2, cec_params(module)[0])
+    """:func:`relative_efficiency` of ``module`` at :data:`LOW_LIGHT_GRID_W_M2`, 25 degC.
+
+    Cached on disk (:func:`raccoonsim.cache.cached_arrays`, keyed by the module, the grid, pvlib's
+    version and :data:`LOW_LIGHT_ALGORITHM_VERSION`; the same float64 values): computing it reads
+    pvlib's CEC database, a DataFrame of tens of MB a run's process would otherwise hold."""
+
+    def compute() -> dict[str, np.ndarray]:
+        return {"eta": np.asarray(relative_efficiency(LOW_LIGHT_GRID_W_M2, cec_params(module)[0]), dtype=float)}
+
+    key = ["low_light_table", module, [float(x) for x in LOW_LIGHT_GRID_W_M2], 25.0, package_version("pvlib"),
+           LOW_LIGHT_ALGORITHM_VERSION]
+    return cached_arrays("lowlight", key, ("eta",), compute, logging.getLogger(__name__))["eta"]
 
 
 def low_light_factor(poa_irradiance_w_m2: np.ndarray, module: str) -> np.ndarray:
