@@ -283,14 +283,29 @@ class SkyView:
 
     hemisphere_t: np.ndarray  # (n_dir, n_points), cosine-weighted samples
     horizon_t: np.ndarray  # (n_azimuth, n_points), 3 deg above the horizon
+    #: the means already computed, by (which, leaf factor): the field asks for the same factors
+    #: every day (an evergreen's 1 and its bands' exponents); read-only arrays
+    _means: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def _mean(self, which: str, t: np.ndarray, leaf_factor: float) -> np.ndarray:
+        key = (which, float(leaf_factor))
+        out = self._means.get(key)
+        if out is None:
+            if len(self._means) > 256:
+                self._means.clear()
+            out = _seasonal(t, leaf_factor).mean(axis=0)
+            out.setflags(write=False)
+            self._means[key] = out
+        return out
 
     def fraction(self, leaf_factor: float = 1.0) -> np.ndarray:
-        """Sky view fraction SVF [-] per point with leaf factor ``leaf_factor``."""
-        return _seasonal(self.hemisphere_t, leaf_factor).mean(axis=0)
+        """Sky view fraction SVF [-] per point with leaf factor ``leaf_factor`` (a read-only array)."""
+        return self._mean("sky", self.hemisphere_t, leaf_factor)
 
     def horizon(self, leaf_factor: float = 1.0) -> np.ndarray:
-        """Mean transmittance [-] toward the horizon band per point with leaf factor ``leaf_factor``."""
-        return _seasonal(self.horizon_t, leaf_factor).mean(axis=0)
+        """Mean transmittance [-] toward the horizon band per point with leaf factor ``leaf_factor``
+        (a read-only array)."""
+        return self._mean("horizon", self.horizon_t, leaf_factor)
 
 
 def sky_view(raster: CanopyRaster | None, points_xyz: np.ndarray, n_zenith: int = 8,
