@@ -111,7 +111,7 @@ class PowerField:
         self.steps_per_day = int(round(86400.0 / self.step_s))
         self.positions_m = wire_positions_m(sc.wire.length_m, sc.simulation.position_step_m)
         self.points_xyz = canopy_mod.wire_points_xyz(sc.wire, self.positions_m)
-        self.raster = canopy_mod.canopy_for_scenario(sc.canopy, sc.wire, canopy_rng)
+        self.raster = _canopy(sc, canopy_rng)
         self.views = canopy_mod.sky_view_cached(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
         self.sky = weather_mod.Sky(sc, weather_seed)
@@ -339,6 +339,33 @@ class PowerField:
             part *= w
             e += part
         return e
+
+
+#: synthetic stands already drawn in this process: (canopy section, wire section, the generator's
+#: state before) -> (the raster, the generator's state after); a run's warm-up and a sweep over the
+#: weather draw the same stand again (~0.8 s each for the default's 120 crowns)
+_STANDS: dict[tuple[str, str, str], tuple[object, dict]] = {}
+
+
+def _canopy(sc: Scenario, rng: np.random.Generator):
+    """:func:`raccoonsim.environment.canopy.canopy_for_scenario`, a synthetic stand memoised by every
+    input it reads (the sections and the generator's state): the same raster object, and the
+    generator left in the state the drawing leaves it in."""
+    if sc.canopy.source != "synthetic":
+        return canopy_mod.canopy_for_scenario(sc.canopy, sc.wire, rng)
+    import json
+
+    key = (sc.canopy.model_dump_json(), sc.wire.model_dump_json(),
+           json.dumps(rng.bit_generator.state, sort_keys=True, default=str))
+    hit = _STANDS.get(key)
+    if hit is not None:
+        rng.bit_generator.state = hit[1]
+        return hit[0]
+    raster = canopy_mod.canopy_for_scenario(sc.canopy, sc.wire, rng)
+    if len(_STANDS) >= 4:
+        _STANDS.pop(next(iter(_STANDS)))
+    _STANDS[key] = (raster, rng.bit_generator.state)
+    return raster
 
 
 def solar_aoi_deg(tilt_deg: float, surface_azimuth_deg: float, zenith_deg: np.ndarray,
