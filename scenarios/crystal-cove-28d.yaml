@@ -48,17 +48,19 @@ wire:
 
 canopy:
   source: synthetic
-  n_trees: 120              # a closed oak stand: sky view 0.001-0.15 along the wire (median 0.04),
-                            # daily PAR 3.6 % of open sky at the median spot (closed canopies: 1-10 %)
+  n_trees: 450              # a closed oak forest around the wire (511 trees/ha): leaf area index 6.5 within
+                            # 10 m of the wire (closed broadleaf forests: 4-7), canopy openness 0.036 and
+                            # daily PAR 3.5 % of open sky at the median spot (closed canopies: 3-10 %, 2-10 %)
   tree_height_min_m: 14     # coast live oak / sycamore heights
   tree_height_max_m: 22
   crown_radius_min_m: 2.5
   crown_radius_max_m: 5.0
   crown_depth_fraction: 0.45
-  lateral_extent_m: 12      # trees within 12 m either side of the wire
-  margin_m: 25              # and 25 m beyond each anchor: low sun shades from far away
+  lateral_extent_m: 40      # trees within 40 m either side of the wire: a forest, not a strip (a ray 60 deg
+                            # from the zenith leaves the crowns within 24 m; a 12 m strip let the side sky in)
+  margin_m: 40              # and 40 m beyond each anchor
   cell_size_m: 0.5          # like a 0.5 m LiDAR canopy height model
-  leaf_area_density_m2_m3: 1.3    # dense oak crowns: a 6 m path through one passes 2 % of the beam
+  leaf_area_density_m2_m3: 0.9    # oak crowns (broadleaf crowns: 0.5-1.5 m2/m3)
   extinction_coefficient: 0.5     # spherical leaf angle distribution (Campbell & Norman 1998)
   leaf_absorptivity_par: 0.8      # leaves absorb most visible light (Campbell & Norman 1998, ch. 15)
   leaf_absorptivity_nir: 0.2      # and scatter most near infrared: the shade is NIR-rich

@@ -23,6 +23,8 @@ weather:
 canopy:                     # the open stand the mission was sized on (the default's closed oak stand
   n_trees: 30               # leaves December's low sun too little to carry the logic at all)
   leaf_area_density_m2_m3: 1.0
+  lateral_extent_m: 12      # within 12 m of the wire
+  margin_m: 25              # and 25 m beyond its ends
 
 battery:
   capacity_ah: 1.8          # a pack that lasts without the mission but not with every task done (1.5 Ah before

@@ -43,3 +43,5 @@ canopy:
   crown_radius_max_m: 6.0
   crown_depth_fraction: 0.5
   leaf_area_density_m2_m3: 0.8    # beech in full leaf
+  lateral_extent_m: 12      # the stand of 30 trees within 12 m of the wire
+  margin_m: 25              # and 25 m beyond its ends

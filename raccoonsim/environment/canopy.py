@@ -317,6 +317,35 @@ def sky_view(raster: CanopyRaster | None, points_xyz: np.ndarray, n_zenith: int 
                    horizon_t=beam_transmittance(raster, points_xyz, ring, np.full(ring.size, 3.0)))
 
 
+def effective_leaf_area_index(view: SkyView, n_zenith: int = 8, n_azimuth: int = 24) -> np.ndarray:
+    """The leaf area index a gap-fraction instrument at each point infers (effective LAI).
+
+    Miller (1967, Aust. J. Bot. 15, 141-146): L = 2 * integral over 0..pi/2 of
+    -ln P(theta) cos(theta) sin(theta) dtheta, with P(theta) the gap fraction at zenith angle
+    theta averaged over azimuth before the logarithm, as an LAI-2000 or a hemispherical
+    photograph's software does (Breda 2003, J. Exp. Bot. 54, 2403-2417). On the
+    cosine-weighted rings of :func:`sky_view` (equal steps in sin^2 theta) the integral is
+    the rings' mean of -ln P. Leaves grouped in crowns leave gaps, so this reads below the
+    true leaf area index (the clumping an instrument does not see); the rings stop at 75 deg
+    (the eighth ring's sin^2 = 15/16), which for a uniform canopy of spherical leaves reads
+    0.89 of its LAI.
+
+    Parameters
+    ----------
+    view : SkyView
+        The sky view's transmittances, black leaves, leaf-on.
+    n_zenith, n_azimuth : int
+        The rings and directions per ring ``view`` was made with.
+
+    Returns
+    -------
+    numpy.ndarray
+        Effective LAI [m2/m2] per point (a ring without a gap counts P = 1e-6).
+    """
+    t = view.hemisphere_t.reshape(n_zenith, n_azimuth, -1).mean(axis=1)
+    return np.mean(-np.log(np.clip(t, 1e-6, 1.0)), axis=0)
+
+
 def sky_view_fraction(raster: CanopyRaster | None, points_xyz: np.ndarray, n_zenith: int = 8,
                       n_azimuth: int = 24) -> np.ndarray:
     """Cosine-weighted fraction of the isotropic sky seen through the canopy, per point.

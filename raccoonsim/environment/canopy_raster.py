@@ -70,6 +70,48 @@ class CanopyRaster:
         depth = np.maximum(self.top_m - self.base_m, 0.0)
         return float((self.lad_grid() * depth).sum() / max(depth.size, 1))
 
+    def leaf_area_index_near(self, points_xy: np.ndarray, radius_m: float) -> float:
+        """Leaf area per ground area over the ground within ``radius_m`` of a polyline.
+
+        LAI = sum(LAD * crown depth * cell area) / ground area, over the cells whose centre
+        lies within ``radius_m`` (horizontal) of the polyline through ``points_xy`` (the
+        wire). This is the leaf area index of the stand the way a ground-based instrument
+        under the wire samples it: an LAI-2000's rings to 60 deg zenith (Breda 2003, J. Exp.
+        Bot. 54, 2403-2417) see the crowns' middle, a few metres above the wire, within
+        about ``(z - z_wire) tan 60 deg`` of it. Unlike :meth:`leaf_area_index`, the ground
+        the raster pads around the stand (open, to let low rays out) does not dilute it.
+
+        Parameters
+        ----------
+        points_xy : numpy.ndarray
+            (n, 2) or (n, 3) points along the wire [m] (only x and y are used), n >= 1.
+        radius_m : float
+            The neighbourhood's half-width [m], > 0.
+
+        Returns
+        -------
+        float
+            LAI [m2/m2] over the cells within ``radius_m`` (0 if none is).
+        """
+        pts = np.asarray(points_xy, dtype=float)[:, :2]
+        ny, nx = self.top_m.shape
+        c = self.cell_size_m
+        xs = self.x0_m + (np.arange(nx) + 0.5) * c
+        ys = self.y0_m + (np.arange(ny) + 0.5) * c
+        gx, gy = np.meshgrid(xs, ys)
+        near = np.zeros((ny, nx), dtype=bool)
+        segments = zip(pts[:-1], pts[1:]) if len(pts) > 1 else [(pts[0], pts[0])]
+        for a, b in segments:  # distance from each cell centre to the segment a-b
+            ab = b - a
+            length2 = float(ab @ ab)
+            t = np.zeros_like(gx) if length2 == 0 else \
+                np.clip(((gx - a[0]) * ab[0] + (gy - a[1]) * ab[1]) / length2, 0.0, 1.0)
+            near |= np.hypot(gx - a[0] - t * ab[0], gy - a[1] - t * ab[1]) <= radius_m
+        if not near.any():
+            return 0.0
+        depth = np.maximum(self.top_m - self.base_m, 0.0)
+        return float((self.lad_grid() * depth)[near].mean())
+
     def digest(self) -> str:
         """A hash of everything the beam transmittance depends on."""
         h = hashlib.sha256()

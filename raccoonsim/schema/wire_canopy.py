@@ -153,9 +153,10 @@ class Canopy(Section):
     voxel_max_lad_m2_m3: float = param(5.0, "m2/m3", "AMAPVox's default (pad.max = 5)",
                                        "`source: pointcloud`: the largest leaf area density a voxel may hold "
                                        "(one that stops every pulse entering it holds this).", gt=0, le=50)
-    n_trees: int = param(120, "-", "calibrated: a closed oak stand; along the default wire the sky view is 0.001-0.15 "
-                         "(median 0.04) and the daily PAR 0.2-30 % of open sky (median 3.6 %), within closed broadleaf "
-                         "canopies' 1-10 % (Canham et al. 1990); the shade at 14:00 gives the paper's 0.07 W",
+    n_trees: int = param(450, "-", "calibrated with the LAD on a stand that surrounds the wire: along the default "
+                         "wire a leaf area index of 6.5 within 10 m (closed broadleaf forests 4-7, Asner et al. 2003), "
+                         "canopy openness 0.036 and daily PAR 3.5 % of open sky at the median spot (closed broadleaf "
+                         "canopies 3-10 % and 2-10 %, Canham et al. 1990); 511 trees/ha",
                          "Number of trees in the synthetic stand.", ge=0, le=2000)
     tree_height_min_m: float = param(14.0, "m", "assumption: coast live oak / sycamore stand",
                                      "Smallest tree height.", gt=0, le=120)
@@ -169,14 +170,15 @@ class Canopy(Section):
     trunk_diameter_m: float = param(0.5, "m", "assumption: mature coast live oak, 0.3-1 m",
                                     "Diameter of the synthetic trees' opaque trunks, from the ground to the crown's "
                                     "middle (at least one raster cell). 0: no trunks.", ge=0, le=10)
-    lateral_extent_m: float = param(12.0, "m", "assumption",
+    lateral_extent_m: float = param(40.0, "m", "assumption: a forest around the wire; from a wire 8 m up a ray "
+                                    "at 60 deg from the zenith leaves a 22 m canopy 24 m away",
                                     "Trees stand within this distance either side of the wire's line.", ge=0, le=500)
-    margin_m: float = param(25.0, "m", "assumption: a crown 20 m up shades 25 m away at 40 deg elevation",
+    margin_m: float = param(40.0, "m", "assumption: as `lateral_extent_m`, a forest beyond the anchors too",
                             "The raster and the stand extend this far beyond each end of the wire; a point cloud "
                             "is cropped to this distance around the anchors.", ge=0, le=500)
     cell_size_m: float = param(0.5, "m", "assumption: LiDAR canopy height models are 0.5-1 m",
                                "Raster cell size of the synthetic stand (a file has its own).", gt=0.05, le=10)
-    leaf_area_density_m2_m3: float = param(1.3, "m2/m3", "calibrated with `n_trees`, within dense broadleaf crowns' 0.5-1.5 m2/m3",
+    leaf_area_density_m2_m3: float = param(0.9, "m2/m3", "calibrated with `n_trees`, within broadleaf crowns' 0.5-1.5 m2/m3",
                                            "One-sided leaf area per crown volume (leaf-on).", ge=0, le=10)
     leaf_area_density_spread: float = param(0.0, "-", "-",
                                             "Synthetic stands: each tree's LAD is drawn uniformly within this "

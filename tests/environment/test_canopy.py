@@ -293,7 +293,8 @@ def test_sky_view_falls_as_the_stand_gets_denser():
     for seed in (0, 1):
         means = []
         for n in (0, 10, 30, 60):
-            r = can.synthetic_canopy(Canopy(n_trees=n), wire, np.random.default_rng(seed))
+            r = can.synthetic_canopy(Canopy(n_trees=n, lateral_extent_m=12, margin_m=25), wire,
+                                    np.random.default_rng(seed))
             means.append(can.sky_view_fraction(r, pts).mean())
         assert means[0] == 1.0  # no trees: open sky
         assert np.all(np.diff(means) < 0), means

@@ -133,7 +133,8 @@ def test_the_warm_up_hands_its_end_state_to_the_recorded_period():
 
 
 #: the old default's open stand: a pack the STS fills every afternoon
-OPEN_STAND = ["canopy.n_trees=30", "canopy.leaf_area_density_m2_m3=1.0", "canopy.leaf_absorptivity_par=1",
+OPEN_STAND = ["canopy.n_trees=30", "canopy.leaf_area_density_m2_m3=1.0", "canopy.lateral_extent_m=12", "canopy.margin_m=25",
+              "canopy.leaf_absorptivity_par=1",
               "canopy.leaf_absorptivity_nir=1", "panel.iam_model=none", "panel.low_light=none"]
 
 
