@@ -130,7 +130,8 @@ def test_overcast_days_harvest_a_fraction_of_clear_ones(tmp_path):
 
 def test_gusts_pause_motion_and_moves_still_end(tmp_path):
     f = {"kind": "wire_perturbation", "start_day": 0.35, "duration_h": 8, "gust_period_s": 300, "gust_s": 120}
-    s, ts, ev = _run(tmp_path, "gust", ["policy.check_period_s=300"] + _faults(f), 1)
+    # on the open stand: under the default forest the robot at its installation spot sleeps all day 1
+    s, ts, ev = _run(tmp_path, "gust", ["policy.check_period_s=300"] + OPEN_STAND + _faults(f), 1)
     _balanced(s)
     a = 0.35 * DAY
     phase = (ts.t_s - a) % 300
@@ -154,9 +155,9 @@ def test_battery_fade_loses_the_fraction_and_its_charge_is_a_loss(tmp_path):
 
 #: the open stand of the old default (black leaves, no cover model): a wire lit enough that the STS
 #: searches on the first morning
-OPEN_STAND = ["canopy.n_trees=30", "canopy.leaf_area_density_m2_m3=1.0", "canopy.lateral_extent_m=12", "canopy.margin_m=25",
-              "canopy.leaf_absorptivity_par=1",
-              "canopy.leaf_absorptivity_nir=1", "panel.iam_model=none", "panel.low_light=none"]
+OPEN_STAND = ["canopy.n_trees=30", "canopy.leaf_area_density_m2_m3=1.0", "canopy.lateral_extent_m=12",
+              "canopy.margin_m=25", "canopy.leaf_absorptivity_par=1", "canopy.leaf_absorptivity_nir=1",
+              "panel.iam_model=none", "panel.low_light=none"]
 
 
 def test_a_logic_reset_restarts_the_policy_from_its_initial_conditions(tmp_path):

@@ -186,9 +186,11 @@ ORIGIN = (500_000.0, 4_000_000.0)
 
 @pytest.fixture(scope="module")
 def known_stand():
-    """The default synthetic stand without trunks, LAD 0.5, and its scan at 50 pulses/m2 (a UAV
-    scan) over terrain rising 5 % east and falling 2 % north from 100 m."""
-    sc = Scenario.model_validate({"canopy": {"leaf_area_density_m2_m3": 0.5, "trunk_diameter_m": 0.0}})
+    """A synthetic stand (the former default's: 120 trees within 12 m of the wire) without trunks,
+    LAD 0.5, and its scan at 50 pulses/m2 (a UAV scan) over terrain rising 5 % east and falling 2 %
+    north from 100 m."""
+    sc = Scenario.model_validate({"canopy": {"n_trees": 120, "lateral_extent_m": 12.0, "margin_m": 25.0,
+                                             "leaf_area_density_m2_m3": 0.5, "trunk_diameter_m": 0.0}})
     raster = can.synthetic_canopy(sc.canopy, sc.wire, np.random.default_rng(1))
     cloud = simulate_airborne_scan(raster, 50.0, np.random.default_rng(2), origin_xy_m=ORIGIN,
                                    ground_elevation_m=100.0, ground_slope=(0.05, -0.02))

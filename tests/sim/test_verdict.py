@@ -133,9 +133,9 @@ def test_the_warm_up_hands_its_end_state_to_the_recorded_period():
 
 
 #: the old default's open stand: a pack the STS fills every afternoon
-OPEN_STAND = ["canopy.n_trees=30", "canopy.leaf_area_density_m2_m3=1.0", "canopy.lateral_extent_m=12", "canopy.margin_m=25",
-              "canopy.leaf_absorptivity_par=1",
-              "canopy.leaf_absorptivity_nir=1", "panel.iam_model=none", "panel.low_light=none"]
+OPEN_STAND = ["canopy.n_trees=30", "canopy.leaf_area_density_m2_m3=1.0", "canopy.lateral_extent_m=12",
+              "canopy.margin_m=25", "canopy.leaf_absorptivity_par=1", "canopy.leaf_absorptivity_nir=1",
+              "panel.iam_model=none", "panel.low_light=none"]
 
 
 def _start_socs(overrides):
@@ -154,10 +154,16 @@ def test_the_warm_up_forgets_the_initial_charge_of_a_pack_that_fills():
     assert cold[0.95] - cold[0.3] == pytest.approx(0.65)
 
 
+#: the former default's closed strip: 120 trees within 12 m of the wire, LAD 1.3 (a leaf area index of 10
+#: over it), where the STS's pack neither fills nor empties in a week (in today's default it fills)
+CLOSED_STRIP = ["canopy.n_trees=120", "canopy.leaf_area_density_m2_m3=1.3", "canopy.lateral_extent_m=12",
+                "canopy.margin_m=25"]
+
+
 def test_the_warm_up_cannot_forget_a_pack_that_neither_fills_nor_empties():
-    """Under the closed default stand the week neither fills nor empties the pack: the two starts
+    """Under the closed strip the week neither fills nor empties the pack: the two starts
     stay apart (the verdict then rests on energy_neutral, docs/reliability.md)."""
-    warm = _start_socs([])
+    warm = _start_socs(CLOSED_STRIP)
     assert 0.3 < warm[0.95] - warm[0.3] <= 0.7
     assert warm[0.3] < 0.3 and warm[0.95] < 0.95  # the June-gloom week drains both
 
