@@ -67,8 +67,8 @@ canopy:
   clumping_index: 1.0             # leaves at random within the drawn crowns
 
 panel:
-  peak_power_w: 2.0         # small 6 V panel; at 14:00 the shade on this wire gives ~0.07 W,
-                            # the paper's reading under the trees
+  peak_power_w: 2.0         # small 6 V panel; at 14:00 the shade on this wire gives 0.09 W (median),
+                            # the paper's reading under the trees is ~0.07 W
   gamma_per_c: -0.004       # crystalline silicon
   low_light: single_diode   # the CEC module's own efficiency at low light (0.92 of linear at 35 W/m2)
   iam_model: physical       # reflection at the glass cover (PVWatts' n = 1.526), beam and diffuse
@@ -144,7 +144,7 @@ robot:
   pid_ki: 4.0
   pid_kd: 0.0
   pid_period_s: 0.01
-  start_m: 1.0              # installed near anchor A, where this stand leaves ~0.56 Wh/day of sun
+  start_m: 1.0              # installed near anchor A, where this stand leaves ~0.53 Wh/day of sun
 
 policy:                     # the paper's STS parameters
   kind: paper_sts
