@@ -75,13 +75,16 @@ def test_predicts_a_held_out_logs_harvest(fitted, logs):
 def test_a_runs_own_timeseries_is_a_valid_log(tmp_path):
     import raccoonsim
 
-    sets = {"simulation.position_step_m": 1.0, "canopy.leaf_area_density_m2_m3": TRUE_LAD}
+    # on the former default's closed strip (120 trees within 12 m of the wire): under today's forest
+    # one day of the robot's own readings does not pin the leaf area (2.38 +- 0.66 against 1.17)
+    strip = {"canopy.n_trees": 120, "canopy.lateral_extent_m": 12, "canopy.margin_m": 25}
+    sets = {"simulation.position_step_m": 1.0, "canopy.leaf_area_density_m2_m3": TRUE_LAD, **strip}
     raccoonsim.run(SCENARIO, days=1, overrides=sets, out=tmp_path / "run")
     path = tmp_path / "run" / "timeseries.parquet"
-    got = cal.calibrate(SCENARIO, path, ["simulation.position_step_m=1.0"],
+    got = cal.calibrate(SCENARIO, path, ["simulation.position_step_m=1.0"] + [f"{k}={v}" for k, v in strip.items()],
                         keys=["canopy.leaf_area_density_m2_m3"])
     assert got.log.power_column == "pv_power_w"
-    # one day of one robot's own positions under the closed stand: recovered within twice its own
+    # one day of one robot's own positions under the closed strip: recovered within twice its own
     # standard error (a wider spread than the parked robot's log above)
     p = got.parameters[0]
     assert abs(p.fitted - TRUE_LAD) < max(LAD_TOL, 2 * p.uncertainty) and p.uncertainty < 0.1 * TRUE_LAD
