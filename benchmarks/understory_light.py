@@ -1,7 +1,9 @@
 """The default stand's light along the wire, beside the published understory light of closed forests.
 
-For one clear day of a scenario (default: the default scenario's 15th day, mid June) it prints,
-over the wire's positions (minimum, median, maximum):
+For one clear day of a scenario (default: the default scenario's 15th day, mid June; the
+scenario's marine-layer mornings are switched off, ``weather.marine_layer.probability=0``, so the
+day is clear at 14:00 too: ``--as-is`` keeps them) it prints, over the wire's positions (minimum,
+median, maximum):
 
 - the leaf area index: the stand's leaf area per ground area within ``LAI_RADIUS_M`` of the
   wire (the ground an LAI-2000 under the wire samples: its rings to 60 deg see the crowns'
@@ -34,7 +36,7 @@ Cited ranges (the rows' "published" column):
   760-766, doi:10.2307/1311725);
 - the paper: the panel reads ~0.07 W under the trees with sun around.
 
-    python benchmarks/understory_light.py [SCENARIO] [--day 14] [--set key=value ...]
+    python benchmarks/understory_light.py [SCENARIO] [--day 14] [--as-is] [--set key=value ...]
 """
 
 from __future__ import annotations
@@ -109,8 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "crystal-cove-28d.yaml"))
     ap.add_argument("--day", type=int, default=14, help="simulated day, 0-based (default 14)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override")
+    ap.add_argument("--as-is", action="store_true", help="keep the scenario's marine-layer mornings")
     args = ap.parse_args(argv)
-    sc = load_scenario(args.scenario, args.set)
+    clear = [] if args.as_is else ["weather.marine_layer.probability=0"]
+    sc = load_scenario(args.scenario, clear + args.set)
     stats = statistics(sc, args.day)
     n_shade = stats["MPP power at 14:00 in shade [W]"].size
     print(f"{sc.name}, day {args.day}, {stats['MPP power at 14:00 [W]'].size} positions along the wire "

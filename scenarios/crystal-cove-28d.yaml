@@ -50,7 +50,8 @@ canopy:
   source: synthetic
   n_trees: 450              # a closed oak forest around the wire (511 trees/ha): leaf area index 6.5 within
                             # 10 m of the wire (closed broadleaf forests: 4-7), canopy openness 0.036 and
-                            # daily PAR 3.5 % of open sky at the median spot (closed canopies: 3-10 %, 2-10 %)
+                            # daily PAR 6.4 % of open sky at the median spot on a clear day (closed
+                            # canopies: 3-10 %, 2-10 %); the shade at 14:00 reads 0.12 W (docs/model.md)
   tree_height_min_m: 14     # coast live oak / sycamore heights
   tree_height_max_m: 22
   crown_radius_min_m: 2.5
@@ -67,8 +68,8 @@ canopy:
   clumping_index: 1.0             # leaves at random within the drawn crowns
 
 panel:
-  peak_power_w: 2.0         # small 6 V panel; at 14:00 the shade on this wire gives 0.09 W (median),
-                            # the paper's reading under the trees is ~0.07 W
+  peak_power_w: 2.0         # small 6 V panel; at 14:00 on a clear day the shade on this wire gives
+                            # 0.12 W (median), the paper's reading under the trees is ~0.07 W
   gamma_per_c: -0.004       # crystalline silicon
   low_light: single_diode   # the CEC module's own efficiency at low light (0.92 of linear at 35 W/m2)
   iam_model: physical       # reflection at the glass cover (PVWatts' n = 1.526), beam and diffuse

@@ -155,8 +155,8 @@ class Canopy(Section):
                                        "(one that stops every pulse entering it holds this).", gt=0, le=50)
     n_trees: int = param(450, "-", "calibrated with the LAD on a stand that surrounds the wire: along the default "
                          "wire a leaf area index of 6.5 within 10 m (closed broadleaf forests 4-7, Asner et al. 2003), "
-                         "canopy openness 0.036 and daily PAR 3.5 % of open sky at the median spot (closed broadleaf "
-                         "canopies 3-10 % and 2-10 %, Canham et al. 1990); 511 trees/ha",
+                         "canopy openness 0.036 and daily PAR 6.4 % of open sky at the median spot on a clear day "
+                         "(closed broadleaf canopies 3-10 % and 2-10 %, Canham et al. 1990); 511 trees/ha",
                          "Number of trees in the synthetic stand.", ge=0, le=2000)
     tree_height_min_m: float = param(14.0, "m", "assumption: coast live oak / sycamore stand",
                                      "Smallest tree height.", gt=0, le=120)

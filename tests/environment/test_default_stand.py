@@ -62,10 +62,10 @@ def test_effective_lai_of_a_uniform_slab():
 
 @pytest.fixture(scope="module")
 def default_light():
-    sc = load_scenario(DEFAULT)
+    sc = load_scenario(DEFAULT, ["weather.marine_layer.probability=0"])  # a clear day, as benchmarks/understory_light.py
     pf = power_field(sc)
     try:
-        par, _, open_par, _ = pf.light(14, weights=(1.0, 0.0))  # mid June, clear
+        par, _, open_par, _ = pf.light(14, weights=(1.0, 0.0))  # mid June
         lai = pf.raster.leaf_area_index_near(pf.points_xyz, 10.0)
         openness = pf.views.fraction()
     finally:
