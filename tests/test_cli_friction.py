@@ -45,7 +45,8 @@ def test_verbose_says_what_it_reads_and_what_the_caches_do(tmp_path, capsys, mon
 
 # ---- machine-readable output ------------------------------------------------------------------
 def test_check_json_is_one_document_with_the_verdict(capsys):
-    rc = main(["check", DEFAULT, "--days", "1", "--json", "--set", "simulation.step_s=600"])
+    # two days: under the default forest the first recorded day alone ends a little below its start
+    rc = main(["check", DEFAULT, "--days", "2", "--json", "--set", "simulation.step_s=600"])
     doc = json.loads(capsys.readouterr().out)  # stdout is the document and nothing else
     assert rc == 0 and doc["passed"] is True and doc["command"] == "check"
     (entry,) = doc["scenarios"]

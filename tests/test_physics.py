@@ -319,7 +319,7 @@ def test_synthetic_canopy_deterministic_and_bounded():
 
 
 def test_synthetic_canopy_raster_covers_the_stand():
-    params = Canopy()
+    params = Canopy(lateral_extent_m=12.0, margin_m=25.0)
     wire = Wire()  # 30 m flat, azimuth 90 (east)
     r = can.synthetic_canopy(params, wire, np.random.default_rng(0))
     # pad = margin 25 + lateral 12 + crown radius max 5 = 42 m;
