@@ -74,6 +74,35 @@ def cached_arrays(kind: str, key: Any, names: tuple[str, ...], compute, log=None
     return arrays
 
 
+def prune(kind: str, max_bytes: int, keep: Path | None = None) -> int:
+    """Remove the oldest ``KIND-*.npz`` files of :func:`cache_dir` (by modification time: a reader
+    touches the file it uses) until they total at most ``max_bytes``; ``keep`` is never removed.
+
+    Returns the number of files removed (0 with the cache off)."""
+    where = cache_dir()
+    if where is None:
+        return 0
+    files = []
+    for p in where.glob(f"{kind}-*.npz"):
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        files.append((st.st_mtime_ns, st.st_size, p))
+    total = sum(size for _, size, _ in files)
+    removed = 0
+    for _, size, p in sorted(files, key=lambda f: f[0]):
+        if total <= max_bytes:
+            break
+        if keep is not None and p == keep:
+            continue
+        with contextlib.suppress(OSError):
+            p.unlink()
+            removed += 1
+        total -= size
+    return removed
+
+
 #: The name, inside each cache file, of the checksum of the arrays it holds.
 CHECKSUM_KEY = "content_crc32"
 

@@ -34,19 +34,26 @@ the expression above, the same numbers to the bit.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import logging
+import os
+import zlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pvlib
 
 from . import canopy as canopy_mod
 from . import leaf_optics
+from ..cache import cache_dir, load_npz, package_version, prune, save_npz
 from ..hardware import optics as optics_mod
 from ..hardware import panel as panel_mod
 from . import solar
-from . import weather as weather_mod
 from ..schema.scenario import Scenario
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -114,17 +121,41 @@ class PowerField:
         self.raster = canopy_mod.canopy_for_scenario(sc.canopy, sc.wire, canopy_rng)
         self.views = canopy_mod.sky_view_cached(self.raster, self.points_xyz)
         self.shading = canopy_mod.ShadingTable.cached(self.raster, self.points_xyz)
-        self.sky = weather_mod.Sky(sc, weather_seed)
+        self._weather_seed = weather_seed
+        self._sky = None  # the sky model, made on first use (a run whose sky is all cached needs none)
         self.leaves = leaf_optics.LeafOptics.from_canopy(sc.canopy)
         p = sc.panel
-        self.iam = optics_mod.iam_function(p.iam_model, p.iam_refractive_index, p.iam_ar_refractive_index,
-                                           p.iam_martin_ruiz_a_r)
+        self._iam = None  # the beam's IAM function, made on first use (pvlib's; a cached sky needs none)
         self.iam_diffuse = optics_mod.diffuse_iam(p.iam_model, p.tilt_deg, p.iam_refractive_index,
                                                   p.iam_ar_refractive_index, p.iam_martin_ruiz_a_r)
         self.band_weights = optics_mod.band_weights(p.spectral_response)
         #: black leaves and no cover model: the black-leaf expression (module doc)
-        self.black = self.leaves.is_black and self.iam is None
-        self._chunk: dict[int, tuple] = {}  # day -> (sun, poa, starts, centres) of the chunk being handed out
+        self.black = self.leaves.is_black and p.iam_model == "none"
+        self._chunk: dict[int, tuple] = {}  # day -> (sun, poa, beam IAM, starts, centres) of the chunk handed out
+
+    @property
+    def iam(self):
+        """The cover's IAM as a function of the angle of incidence [deg], or None (``iam_model: none``)."""
+        if self._iam is None and self.sc.panel.iam_model != "none":
+            p = self.sc.panel
+            self._iam = optics_mod.iam_function(p.iam_model, p.iam_refractive_index, p.iam_ar_refractive_index,
+                                                p.iam_martin_ruiz_a_r)
+        return self._iam
+
+    def beam_iam(self, sun: solar.SunSky) -> np.ndarray:
+        """The cover's IAM of the beam at each step of ``sun`` [-] (0 with the sun behind the panel)."""
+        p = self.sc.panel
+        aoi = np.asarray(solar_aoi_deg(p.tilt_deg, p.azimuth_deg, sun.zenith_deg, sun.azimuth_deg), dtype=float)
+        return optics_mod.beam_iam(self.iam, aoi)
+
+    @property
+    def sky(self):
+        """The scenario's :class:`raccoonsim.environment.weather.Sky` (made, and pvlib imported, on first use)."""
+        if self._sky is None:
+            from . import weather as weather_mod
+
+            self._sky = weather_mod.Sky(self.sc, self._weather_seed)
+        return self._sky
 
     def close(self) -> None:
         """Save newly computed shading bins to the cache."""
@@ -151,8 +182,8 @@ class PowerField:
         k0, n = self._day_steps(day)
         if day not in self._chunk:
             self._sky_chunk(day)
-        sun, poa, starts, centres = self._chunk.pop(day)
-        return self._field(sun, poa, centres, day, float(k0 * self.step_s), starts)
+        sun, poa, iam_beam, starts, centres = self._chunk.pop(day)
+        return self._field(sun, poa, centres, day, float(k0 * self.step_s), starts, iam_beam)
 
     def _sky_chunk(self, day: int) -> None:
         """Sky and open-sky plane of array for the days from ``day`` on, a chunk at a time."""
@@ -162,8 +193,7 @@ class PowerField:
         k_end = sum(self._day_steps(d)[1] for d in days) + k0
         centres = pd.DatetimeIndex(self.start + pd.to_timedelta((np.arange(k0, k_end) + 0.5) * self.step_s, unit="s"))
         splits = [self._day_steps(d)[0] - k0 for d in days]
-        sun = self.sky.day(centres, self.step_s, splits)
-        poa = self._poa(sun)
+        sun, poa, iam_beam = self._cached_sky(day, centres, splits)
         # the days' interval starts and centres as index slices of the chunk's (the same
         # values as built per day; pandas costs ~0.4 ms a call whatever the length)
         starts = pd.DatetimeIndex(self.start + pd.to_timedelta(np.arange(k0, k_end) * self.step_s, unit="s"))
@@ -171,7 +201,47 @@ class PowerField:
         self._chunk = {}
         for d, a in zip(days, splits):
             sl = slice(a, a + self._day_steps(d)[1])
-            self._chunk[d] = (_rows(sun, sl), _rows(poa, sl), starts[sl], mids[sl])
+            self._chunk[d] = (_rows(sun, sl), _rows(poa, sl), None if iam_beam is None else iam_beam[sl],
+                              starts[sl], mids[sl])
+
+    def _cached_sky(self, day: int, centres: pd.DatetimeIndex, splits: list[int]
+                    ) -> tuple[solar.SunSky, solar.PlaneOfArray, np.ndarray | None]:
+        """The sun, the open-sky plane of array and the beam's IAM (None for black leaves without a
+        cover model, which do not use it) of the chunk at ``centres`` from simulated day ``day``:
+        read from the sky cache (:func:`sky_cache_key`), or computed (pvlib) and cached."""
+        path = self._sky_cache_path(day, len(centres))
+        names = SKY_ARRAYS if self.black else SKY_ARRAYS + ("beam_iam",)
+        found = load_npz(path, names) if path is not None else None
+        if found is not None:
+            log.info("sky: cache hit (%s)", path)
+            _touch(path)
+            sun = solar.SunSky(times=centres, **{f: found[f] for f in SUN_FIELDS if f != "times"})
+            poa = solar.PlaneOfArray(**{f: found[f] for f in POA_FIELDS})
+            return sun, poa, None if self.black else found["beam_iam"]
+        sun = self.sky.day(centres, self.step_s, splits)
+        poa = self._poa(sun)
+        iam_beam = None if self.black else self.beam_iam(sun)
+        arrays = {**{f: getattr(sun, f) for f in SUN_FIELDS if f != "times"},
+                  **{f: getattr(poa, f) for f in POA_FIELDS}}
+        if iam_beam is not None:
+            arrays["beam_iam"] = iam_beam
+        if path is not None and all(isinstance(a, np.ndarray) for a in arrays.values()):
+            log.info("sky: computed, then cached in %s", path)
+            if save_npz(path, **arrays):
+                prune("sky", SKY_CACHE_BYTES, keep=path)
+        return sun, poa, iam_beam
+
+    def _sky_cache_path(self, day: int, n: int) -> Path | None:
+        """The sky cache's file for the chunk of ``n`` steps from ``day`` on, or None (cache off, or
+        a weather file that cannot be read: computed, and the error raised, as without a cache)."""
+        where = cache_dir()
+        if where is None:
+            return None
+        key = sky_cache_key(self.sc, self._weather_seed, day, n, self.black)
+        if key is None:
+            return None
+        digest = hashlib.sha256(json.dumps(key).encode()).hexdigest()[:32]
+        return where / f"sky-{digest}.npz"
 
     def _poa(self, sun: solar.SunSky) -> solar.PlaneOfArray:
         sc = self.sc
@@ -187,14 +257,14 @@ class PowerField:
                  starts: pd.DatetimeIndex | None = None) -> DayField:
         """The field at any step centres (one day's worth: one leaf factor)."""
         sun = self.sky.day(centres, self.step_s)
-        return self._field(sun, self._poa(sun), centres, day, t0_s, starts)
+        return self._field(sun, self._poa(sun), centres, day, t0_s, starts, None if self.black else self.beam_iam(sun))
 
     #: rows of the canopy and panel models evaluated together (bounds the temporaries: at
     #: one-second steps a day is 86,400 rows x the wire's positions)
     BLOCK_ROWS = 8192
 
     def _field(self, sun: solar.SunSky, poa: solar.PlaneOfArray, centres: pd.DatetimeIndex, day: int,
-               t0_s: float, starts: pd.DatetimeIndex | None) -> DayField:
+               t0_s: float, starts: pd.DatetimeIndex | None, iam_beam: np.ndarray | None) -> DayField:
         sc = self.sc
         f = self.leaf_factor(centres)
         svf = self.views.fraction(f)
@@ -208,21 +278,22 @@ class PowerField:
         lit = np.flatnonzero(lit_w > 0)
         pv = np.empty((n_t, n_x))
         dark = np.flatnonzero(~(lit_w > 0))
-        if dark.size:  # the same for every position: computed on one column, then spread
-            zero = np.zeros((dark.size, 1))
-            pv[dark] = panel_mod.pv_power_w(sc.panel, zero, panel_mod.cell_temperature_c(
-                zero, sun.air_temperature_c[dark, None], sun.wind_speed_m_s[dark, None]))
         pvwatts = sc.panel.model != "cec"
         low_light = pvwatts and sc.panel.low_light == "single_diode"
+        if dark.size:  # the same for every position: computed on one column, then spread
+            zero = np.zeros((dark.size, 1))
+            if pvwatts:  # the in-place PVWatts of the lit rows: pvlib's operations, the same numbers
+                pv[dark] = self._panel_w(zero, sun, dark, np.empty_like(zero), pvwatts, low_light)
+            else:
+                pv[dark] = panel_mod.pv_power_w(sc.panel, zero, panel_mod.cell_temperature_c(
+                    zero, sun.air_temperature_c[dark, None], sun.wind_speed_m_s[dark, None]))
         if not self.black:
             bands = self._bands(f)
-            aoi = np.asarray(solar_aoi_deg(sc.panel.tilt_deg, sc.panel.azimuth_deg, sun.zenith_deg,
-                                           sun.azimuth_deg), dtype=float)
         for b in range(0, lit.size, self.BLOCK_ROWS):
             rows = lit[b:b + self.BLOCK_ROWS]
             t_beam = self.shading.lookup(sun.azimuth_deg[rows], sun.elevation_deg[rows], f)  # (rows, n_x)
             if not self.black:
-                e_poa = self._scattering_poa(sun, poa, rows, t_beam, aoi, bands, ground)
+                e_poa = self._scattering_poa(sun, poa, rows, t_beam, iam_beam, bands, ground)
                 tmp = np.empty_like(e_poa)
                 pv[rows] = self._panel_w(e_poa, sun, rows, tmp, pvwatts, low_light)
                 continue
@@ -288,20 +359,20 @@ class PowerField:
         poa = self._poa(sun)
         f = self.leaf_factor(centres)
         rows = np.arange(n)
-        aoi = solar_aoi_deg(self.sc.panel.tilt_deg, self.sc.panel.azimuth_deg, sun.zenith_deg, sun.azimuth_deg)
+        iam_beam = self.beam_iam(sun)
         saved = self.band_weights
         try:
             if weights is not None:
                 self.band_weights = tuple(weights)
             ground = self.sc.panel.tilt_deg > 0 and self.sc.weather.albedo > 0
             t_black = self.shading.lookup(sun.azimuth_deg, sun.elevation_deg, f)
-            total = self._scattering_poa(sun, poa, rows, t_black, aoi, self._bands(f), ground)
-            beam = (poa.beam_w_m2 + poa.circumsolar_w_m2) * optics_mod.beam_iam(self.iam, aoi)
+            total = self._scattering_poa(sun, poa, rows, t_black, iam_beam, self._bands(f), ground)
+            beam = (poa.beam_w_m2 + poa.circumsolar_w_m2) * iam_beam
             beam_t = leaf_optics.power_transmittance(t_black, self.leaves.direct_exponent)
             direct = beam[:, None] * beam_t
             ones = np.ones((n, 1))
             view = np.ones(1)
-            open_sky = self._scattering_poa(sun, poa, rows, ones, aoi,
+            open_sky = self._scattering_poa(sun, poa, rows, ones, iam_beam,
                                             [(w, p, view, view) for w, p, _, _ in self._bands(f)], ground)[:, 0]
         finally:
             self.band_weights = saved
@@ -315,12 +386,13 @@ class PowerField:
         return out
 
     def _scattering_poa(self, sun: solar.SunSky, poa: solar.PlaneOfArray, rows: np.ndarray, t_black: np.ndarray,
-                        aoi: np.ndarray, bands, ground: bool) -> np.ndarray:
-        """E_eff [W/m2] on the rows ``rows`` (the module doc's expression), (rows, n_x)."""
+                        iam_beam: np.ndarray, bands, ground: bool) -> np.ndarray:
+        """E_eff [W/m2] on the rows ``rows`` (the module doc's expression), (rows, n_x); ``iam_beam``
+        the beam's IAM at every step of ``sun`` (:meth:`beam_iam`)."""
         sc = self.sc
         iam_sky, iam_hor, iam_gnd = self.iam_diffuse
         t_dir = leaf_optics.power_transmittance(t_black, self.leaves.direct_exponent)
-        beam = (poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows]) * optics_mod.beam_iam(self.iam, aoi[rows])
+        beam = (poa.beam_w_m2[rows] + poa.circumsolar_w_m2[rows]) * iam_beam[rows]
         e = beam[:, None] * t_dir
         cos_z = np.maximum(np.cos(np.radians(sun.zenith_deg[rows])), 0.0)
         beam_h = sun.dni_w_m2[rows] * cos_z
@@ -344,8 +416,80 @@ class PowerField:
 def solar_aoi_deg(tilt_deg: float, surface_azimuth_deg: float, zenith_deg: np.ndarray,
                   azimuth_deg: np.ndarray) -> np.ndarray:
     """The sun's angle of incidence on the panel [deg]: ``pvlib.irradiance.aoi`` (90 where undefined)."""
+    import pvlib
+
     return np.nan_to_num(np.asarray(pvlib.irradiance.aoi(tilt_deg, surface_azimuth_deg, zenith_deg, azimuth_deg),
                                     dtype=float), nan=90.0)
+
+
+# ---- the sky's cache ---------------------------------------------------------------------------
+#: the fields of a chunk's sun (``times`` aside: the chunk's own stamps) and plane of array kept in
+#: the sky cache
+SUN_FIELDS = tuple(f.name for f in dataclasses.fields(solar.SunSky))
+POA_FIELDS = tuple(f.name for f in dataclasses.fields(solar.PlaneOfArray))
+SKY_ARRAYS = tuple(f"{f}" for f in SUN_FIELDS if f != "times") + POA_FIELDS
+
+#: [bytes] the sky cache's files are pruned, least recently used first, beyond this total (a
+#: year at one-minute steps is ~63 MB)
+SKY_CACHE_BYTES = 512 * 2**20
+
+#: the modules whose code makes the sky (in this folder): a digest of their source is part of
+#: the sky cache's key, so a change to any of them computes the sky again
+SKY_MODULES = ("field", "solar", "weather", "clear_sky", "cloud_processes", "cloud_calibration", "faults",
+               "weather_files", "weather_records", "weather_resample", "weather_sources")
+
+_source_digest: str | None = None
+
+
+def sky_source_digest() -> str:
+    """CRC-32 of the source of :data:`SKY_MODULES` (a part of the sky cache's key), as hex."""
+    global _source_digest
+    if _source_digest is None:
+        crc = 0
+        here = Path(__file__).resolve().parent
+        for name in SKY_MODULES:
+            crc = zlib.crc32((here / f"{name}.py").read_bytes(), crc)
+        _source_digest = f"{crc:08x}"
+    return _source_digest
+
+
+def sky_cache_key(sc: Scenario, weather_seed: np.random.SeedSequence | None, day: int, n: int,
+                  black: bool) -> list | None:
+    """Every input of a chunk of the sky (the sun, the open-sky irradiance and plane of array of the
+    ``n`` steps from simulated day ``day``, and the beam's IAM unless ``black``), as JSON-ready
+    values; None where one cannot be told (a weather file that cannot be read).
+
+    The sections the sky reads (site, simulation, weather, faults; the panel's orientation and cover),
+    the scenario's seed and the weather's seed sequence, the weather files' size and modification
+    time, the versions of pvlib, numpy and pandas and a digest of the code that computes it."""
+    files = []
+    if sc.weather.model == "file":
+        from .weather_files import weather_paths
+
+        for p in weather_paths(sc):
+            try:
+                st = os.stat(p)
+            except OSError:
+                return None
+            files.append([str(p), st.st_size, st.st_mtime_ns])
+    seed = None
+    if weather_seed is not None:
+        entropy = weather_seed.entropy
+        seed = [list(entropy) if isinstance(entropy, (list, tuple)) else entropy, list(weather_seed.spawn_key),
+                weather_seed.pool_size, weather_seed.n_children_spawned]
+    dump = sc.model_dump(mode="json", include={"site", "simulation", "weather", "faults"})
+    panel = sc.panel.model_dump(mode="json", include={"tilt_deg", "azimuth_deg", "iam_model", "iam_refractive_index",
+                                                      "iam_ar_refractive_index", "iam_martin_ruiz_a_r"})
+    return ["sky", day, n, PowerField.CHUNK_ROWS, sc.seed, seed, dump, panel, black, files, package_version("pvlib"), package_version("numpy"), package_version("pandas"),
+            sky_source_digest()]
+
+
+def _touch(path: Path) -> None:
+    """Mark a cache file used (its modification time: :func:`raccoonsim.cache.prune` keeps the newest)."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
 
 
 #: the run's random components, in the order their seeds are spawned from the scenario's

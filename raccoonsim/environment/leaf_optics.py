@@ -39,7 +39,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import integrate
 
 
 def band_exponent(absorptivity: float, clumping_index: float = 1.0) -> float:
@@ -140,6 +139,8 @@ def slab_diffuse_transmittance(leaf_area_index: float, absorptivity: float = 1.0
 
     def f(theta: float) -> float:
         return 2.0 * np.exp(-p * g * leaf_area_index / np.cos(theta)) * np.sin(theta) * np.cos(theta)
+
+    from scipy import integrate  # here, not at the top: only a scattering canopy needs it (~1 s to import)
 
     value, _ = integrate.quad(f, 0.0, np.pi / 2.0, limit=200)
     return float(value)

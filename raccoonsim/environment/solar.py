@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-import pvlib
 
 
 # ---- solar position at many timestamps ---------------------------------------------------------
@@ -54,6 +53,8 @@ def solar_position(times: pd.DatetimeIndex, latitude_deg: float, longitude_deg: 
     interpolating mode (its ``nrel_numba`` needs numba; ``ephemeris`` is ~0.01 deg off),
     hence this function. Fewer than 64 timestamps: SPA directly.
     """
+    import pvlib  # here, not at the top: a run whose sky is cached never imports it (~1.5 s)
+
     times = pd.DatetimeIndex(times)
     pressure = pvlib.atmosphere.alt2pres(altitude_m)
     if len(times) < 64:
@@ -148,6 +149,8 @@ def plane_of_array(sun: SunSky, tilt_deg: float, surface_azimuth_deg: float, alb
     PlaneOfArray
         The components [W/m2].
     """
+    import pvlib
+
     kw = dict(surface_tilt=tilt_deg, surface_azimuth=surface_azimuth_deg, solar_zenith=sun.zenith_deg,
               solar_azimuth=sun.azimuth_deg)
     poa = pvlib.irradiance.get_total_irradiance(dni=sun.dni_w_m2, ghi=sun.ghi_w_m2, dhi=sun.dhi_w_m2,

@@ -31,7 +31,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import pvlib
 
 _trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 names it trapz
 
@@ -61,6 +60,8 @@ def iam_function(model: str, refractive_index: float = 1.526, ar_refractive_inde
     """
     if model == "none":
         return None
+    import pvlib  # here, not at the top: a run without a cover model does not need it
+
     if model == "physical":
         return functools.partial(pvlib.iam.physical, n=refractive_index, n_ar=ar_refractive_index)
     if model == "martin_ruiz":
@@ -80,13 +81,25 @@ def beam_iam(iam, aoi_deg: np.ndarray) -> np.ndarray:
 @functools.lru_cache(maxsize=32)
 def _diffuse_iam_cached(model: str, refractive_index: float, ar_refractive_index: float | None,
                         martin_ruiz_a_r: float, tilt_deg: float) -> tuple[float, float, float]:
-    iam = iam_function(model, refractive_index, ar_refractive_index, martin_ruiz_a_r)
-    if iam is None:
+    if model == "none":
         return 1.0, 1.0, 1.0
-    out = tuple(float(np.asarray(pvlib.iam.marion_integrate(iam, tilt_deg, region)))
-                for region in ("sky", "horizon", "ground"))
-    # a horizontal panel sees no ground: pvlib returns 0 there, the value multiplies zero light
-    return out  # type: ignore[return-value]
+    import logging
+
+    from ..cache import cached_arrays, package_version
+
+    def compute() -> dict[str, np.ndarray]:
+        import pvlib
+
+        iam = iam_function(model, refractive_index, ar_refractive_index, martin_ruiz_a_r)
+        # a horizontal panel sees no ground: pvlib returns 0 there, the value multiplies zero light
+        return {"iam": np.array([float(np.asarray(pvlib.iam.marion_integrate(iam, tilt_deg, region)))
+                                 for region in ("sky", "horizon", "ground")])}
+
+    # cached on disk too: pvlib's integration costs its import (~1.5 s) in every run
+    key = ["diffuse_iam", model, refractive_index, ar_refractive_index, martin_ruiz_a_r, tilt_deg,
+           package_version("pvlib")]
+    out = cached_arrays("diffuse-iam", key, ("iam",), compute, logging.getLogger(__name__))["iam"]
+    return tuple(float(v) for v in out)  # type: ignore[return-value]
 
 
 def diffuse_iam(model: str, tilt_deg: float, refractive_index: float = 1.526,
@@ -127,7 +140,27 @@ def band_weights(response: str = "silicon") -> tuple[float, ...]:
     -------
     tuple of float
         (w_par, w_nir) [-].
+
+    Notes
+    -----
+    Cached on disk (:func:`raccoonsim.cache.cached_arrays`, keyed by ``response``, the bands and
+    pvlib's version): a run reads neither pvlib nor its reference spectrum once it is cached.
     """
+    import logging
+
+    from ..cache import cached_arrays, package_version
+
+    key = ["band_weights", response, {k: list(v) for k, v in BAND_EDGES_NM.items()}, package_version("pvlib")]
+    z = cached_arrays("bands", key, ("weights",),
+                      lambda: {"weights": np.array(_band_weights(response), dtype=float)},
+                      logging.getLogger(__name__))
+    return tuple(float(w) for w in z["weights"])
+
+
+def _band_weights(response: str) -> tuple[float, ...]:
+    """:func:`band_weights` computed (pvlib's reference spectrum and example response)."""
+    import pvlib
+
     ref = pvlib.spectrum.get_reference_spectra()
     wavelength = np.asarray(ref.index, dtype=float)
     e = np.asarray(ref["global"], dtype=float)

@@ -187,7 +187,17 @@ def relative_efficiency(e_w_m2: np.ndarray, params: dict[str, float], temperatur
 
 @functools.lru_cache(maxsize=16)
 def _low_light_table(module: str) -> np.ndarray:
-    return relative_efficiency(LOW_LIGHT_GRID_W_M2, cec_params(module)[0])
+    """eta at :data:`LOW_LIGHT_GRID_W_M2` for module ``module``; cached on disk
+    (:func:`raccoonsim.cache.cached_arrays`, keyed by the module, the grid and pvlib's version),
+    so that a run does not import pvlib and read its CEC database for it."""
+    import logging
+
+    from ..cache import cached_arrays, package_version
+
+    key = ["low_light", module, LOW_LIGHT_GRID_W_M2.tolist(), package_version("pvlib")]
+    return cached_arrays("low-light", key, ("eta",),
+                         lambda: {"eta": relative_efficiency(LOW_LIGHT_GRID_W_M2, cec_params(module)[0])},
+                         logging.getLogger(__name__))["eta"]
 
 
 def low_light_factor(poa_irradiance_w_m2: np.ndarray, module: str) -> np.ndarray:
