@@ -54,6 +54,19 @@ def draw_field_track(fig, ax, field_day: DayField, ts: pd.DataFrame) -> np.ndarr
     return hours
 
 
+def _date_axis(ax, time: pd.Series):
+    """``time`` (zone-aware) as matplotlib takes it, for ``ax``'s x axis: the same numbers, ticks and labels.
+
+    matplotlib converts zone-aware stamps one by one (``astimezone(UTC)`` for each: ~30 s for a
+    year's 525,600 rows); given as UTC ``datetime64[us]`` (what it converts them to) they are
+    converted at once, to the same floats. The axis' unit is the stamps' zone, as matplotlib sets
+    it from zone-aware data, so the ticks and labels are drawn in local time as before."""
+    if len(time) == 0 or time.dt.tz is None:
+        return time
+    ax.xaxis.update_units(time.iloc[0])  # the unit matplotlib takes from zone-aware data: its tzinfo
+    return time.dt.tz_convert("UTC").dt.tz_localize(None).to_numpy().astype("datetime64[us]")
+
+
 def overview_png(out_dir: Path, field_day: DayField | None, path: Path | None = None) -> Path:
     plt = pyplot()
 
@@ -74,10 +87,11 @@ def overview_png(out_dir: Path, field_day: DayField | None, path: Path | None = 
     ax.set_title("power field under the canopy, and where the robot was")
 
     ax = axes[1]
-    ax.plot(ts["time"], ts["soc"], color="tab:green", lw=1)
+    times = _date_axis(ax, ts["time"])
+    ax.plot(times, ts["soc"], color="tab:green", lw=1)
     dead = ~ts["alive"].to_numpy()
     if dead.any():
-        ax.fill_between(ts["time"], 0, 1, where=dead, color="tab:red", alpha=0.25, step="post", label="brownout")
+        ax.fill_between(times, 0, 1, where=dead, color="tab:red", alpha=0.25, step="post", label="brownout")
         ax.legend(loc="upper right")
     ax.set_ylim(0, 1.02)
     ax.set_ylabel("state of charge")
