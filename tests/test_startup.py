@@ -53,6 +53,13 @@ def test_validating_a_scenario_with_warm_caches_imports_neither_pvlib_nor_pandas
     assert _loaded_after(code, tmp_path) == []
 
 
+def test_the_validate_command_with_warm_caches_imports_neither_the_engine_nor_pvlib(tmp_path):
+    code = ("from raccoonsim.cli import main\n"
+            f"try:\n    main(['validate', {str(DEFAULT)!r}])\nexcept SystemExit as e:\n    assert not e.code, e.code")
+    _loaded_after(code, tmp_path)  # fills the caches
+    assert _loaded_after(code, tmp_path) == []
+
+
 def test_the_cached_stc_point_is_the_curve_s_own(tmp_path, monkeypatch):
     monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
     from raccoonsim.hardware.iv_curve import curve_point, iv_curve

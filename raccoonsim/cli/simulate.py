@@ -16,7 +16,7 @@ from rich.table import Table
 from ..config.loading import load_scenario
 from ..errors import ScenarioError
 from ..schema.scenario import Scenario
-from ..sim.summary import CRITERIA, meets, shortfalls
+from ..sim.verdicts import CRITERIA, meets, shortfalls
 from . import defaults
 from .app import DAYS_HELP, SET_HELP, RunFailed, app, console, terminate_as_interrupt
 

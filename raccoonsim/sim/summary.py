@@ -36,6 +36,7 @@ from typing import Any
 from ..hardware import battery as bat
 from ..power.autonomy import autonomy_s
 from ..power.bus import PowerBus
+from .verdicts import CRITERIA, meets, shortfalls  # noqa: F401  (here since before they had a module of their own)
 
 WH_PER_J = 1.0 / 3600.0
 #: how far below the first day's end the last day's end may store and still be energy-neutral, as a
@@ -183,45 +184,3 @@ def summarize(bus: PowerBus, *, name: str, policy: str, mission: dict[str, Any],
         "warmup_start_soc": warmup["start_soc"],
         "warmup_brownouts": warmup.get("brownouts", 0),
     }
-
-
-#: the verdicts a run can be held to (``raccoonsim check --criterion``, ``size --criterion``)
-CRITERIA = ("survive", "neutral", "both")
-
-
-def meets(summary: dict[str, Any], criterion: str = "both", min_soc: float | None = None) -> bool:
-    """Whether a run's summary meets ``criterion`` (``survive``, ``neutral`` or ``both``), and keeps
-    its SOC above ``min_soc`` if given."""
-    if criterion not in CRITERIA:
-        raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}, not {criterion!r}")
-    ok = True
-    if criterion in ("survive", "both"):
-        ok &= bool(summary["survived"])
-    if criterion in ("neutral", "both"):
-        ok &= bool(summary["energy_neutral"])
-    if min_soc is not None:
-        ok &= summary["min_soc"] > min_soc
-    return bool(ok)
-
-
-def shortfalls(summary: dict[str, Any], criterion: str = "both", min_soc: float | None = None) -> list[str]:
-    """What a run fell short of, in words (empty when it :func:`meets` the criterion)."""
-    why = []
-    if criterion in ("survive", "both") and not summary["survived"]:
-        parts = []
-        if summary["brownouts"]:
-            day = summary.get("first_brownout_day")
-            parts.append(f"{summary['brownouts']} brownouts" + (f", the first on day {day:.1f}" if day is not None else ""))
-        if summary["motor_undervoltage_stops"]:
-            parts.append(f"{summary['motor_undervoltage_stops']} motor undervoltage stops")
-        if not parts:
-            parts.append(f"min SOC {summary['min_soc']:.3f}, min voltage {summary['min_voltage_v']:.2f} V")
-        why.append("did not survive (" + "; ".join(parts) + ")")
-    if criterion in ("neutral", "both") and not summary["energy_neutral"]:
-        a, b = summary.get("stored_first_day_end_wh"), summary.get("stored_last_day_end_wh")
-        detail = (f"stored {a:.2f} Wh at the first day's end, {b:.2f} Wh at the last's" if a is not None and b is not None
-                  else f"stored {summary['stored_start_wh']:.2f} Wh at the start, {summary['stored_end_wh']:.2f} Wh at the end")
-        why.append(f"not energy-neutral ({detail})")
-    if min_soc is not None and not summary["min_soc"] > min_soc:
-        why.append(f"min SOC {summary['min_soc']:.3f} <= {min_soc:g}")
-    return why
