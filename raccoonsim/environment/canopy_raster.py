@@ -310,6 +310,46 @@ def check_wire_on_raster(chm: HeightModel, wire: Wire, path: str) -> None:
                                                       f"x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}")
 
 
+#: the fields of a :class:`CanopyRaster` that hold arrays (the others are numbers)
+_RASTER_ARRAYS = ("top_m", "base_m", "lad_m2_m3", "opaque_top_m")
+
+
+def synthetic_canopy_cached(params: Canopy, wire: Wire, rng: np.random.Generator) -> CanopyRaster:
+    """:func:`synthetic_canopy`, cached on disk (:func:`raccoonsim.cache.cached_arrays`).
+
+    Keyed by the canopy and wire sections, the generator's state before the draw, numpy's
+    version and this module's source; the generator is left in the state the draw leaves it in,
+    so a cached stand and a drawn one are the same to the bit and so is everything drawn after.
+    A run builds its stand twice (the warm-up's field and the run's), ~0.1 s each."""
+    import json
+
+    from ..cache import cached_arrays, package_version
+
+    bits = rng.bit_generator
+    key = ["synthetic_canopy", params.model_dump(mode="json"), wire.model_dump(mode="json"), type(bits).__name__,
+           bits.state, package_version("numpy"), hashlib.sha256(Path(__file__).read_bytes()).hexdigest()]
+    names = ("numbers", "rng_state", *_RASTER_ARRAYS)
+
+    def compute() -> dict[str, np.ndarray]:
+        r = synthetic_canopy(params, wire, rng)
+        out = {"numbers": np.array([r.x0_m, r.y0_m, r.cell_size_m, r.leaf_area_density_m2_m3,
+                                    r.extinction_coefficient], dtype=np.float64),
+               "rng_state": np.array(json.dumps(bits.state))}
+        for name in _RASTER_ARRAYS:
+            a = getattr(r, name)
+            out[name] = np.zeros((0, 0)) if a is None else a
+            out[name + "_none"] = a is None
+        return out
+
+    z = cached_arrays("canopy", key, names + tuple(n + "_none" for n in _RASTER_ARRAYS), compute,
+                      logging.getLogger(__name__))
+    bits.state = json.loads(str(z["rng_state"]))
+    x0, y0, cell, lad, ext = (float(v) for v in z["numbers"])
+    arrays = {n: None if bool(z[n + "_none"]) else z[n] for n in _RASTER_ARRAYS}
+    return CanopyRaster(x0_m=x0, y0_m=y0, cell_size_m=cell, leaf_area_density_m2_m3=lad, extinction_coefficient=ext,
+                        **arrays)
+
+
 def canopy_for_scenario(params: Canopy, wire: Wire, rng: np.random.Generator) -> CanopyRaster | VoxelCanopy | None:
     """The scenario's canopy, its LAD set by the leaf area index if given.
 
@@ -333,7 +373,7 @@ def canopy_for_scenario(params: Canopy, wire: Wire, rng: np.random.Generator) ->
     if params.source == "pointcloud":
         return voxel_canopy_for_scenario(params, wire).with_leaf_area_index(params.leaf_area_index)
     if params.source == "synthetic":
-        raster = synthetic_canopy(params, wire, rng)
+        raster = synthetic_canopy_cached(params, wire, rng)
     else:
         chm = load_height_model(params.path)
         check_wire_on_raster(chm, wire, str(params.path))

@@ -124,3 +124,23 @@ def test_the_sky_arrays_are_the_dataclasses_fields():
 
     assert set(field_mod.SKY_ARRAYS) == ({f.name for f in dataclasses.fields(solar.SunSky)} - {"times"}
                                          | {f.name for f in dataclasses.fields(solar.PlaneOfArray)})
+
+
+def test_a_cached_synthetic_stand_is_the_drawn_one_and_leaves_the_generator_as_the_draw_does(tmp_path, monkeypatch):
+    from raccoonsim.environment import canopy_raster as cr
+
+    monkeypatch.setenv("RACCOONSIM_CACHE_DIR", str(tmp_path))
+    sc = Scenario()
+    rng = np.random.default_rng(5)
+    want = cr.synthetic_canopy(sc.canopy, sc.wire, rng)
+    after = rng.random(3)
+    for _ in range(2):  # computed and saved, then read back
+        rng = np.random.default_rng(5)
+        got = cr.synthetic_canopy_cached(sc.canopy, sc.wire, rng)
+        assert got.digest() == want.digest()
+        assert (got.lad_m2_m3 is None) == (want.lad_m2_m3 is None)
+        assert (got.opaque_top_m is None) == (want.opaque_top_m is None)
+        assert np.array_equal(rng.random(3), after)
+    assert len(list(tmp_path.glob("canopy-*.npz"))) == 1
+    other = cr.synthetic_canopy_cached(sc.canopy, sc.wire, np.random.default_rng(6))
+    assert other.digest() != want.digest() and len(list(tmp_path.glob("canopy-*.npz"))) == 2
