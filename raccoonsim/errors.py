@@ -15,7 +15,12 @@ class ScenarioError(Exception):
         self.source = str(source)
         self.key = key
         self.message = " ".join(str(message).split())  # always one line
-        super().__init__(self.one_line())
+        # the three parts are the exception's args, so that ``type(exc)(*exc.args)`` (simpy re-raising
+        # a process's error, pickling to a sweep's client) makes the same error again
+        super().__init__(self.source, self.key, self.message)
+
+    def __str__(self) -> str:
+        return self.one_line()
 
     def one_line(self) -> str:
         where = self.source if not self.key else f"{self.source}: {self.key}"

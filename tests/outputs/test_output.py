@@ -258,8 +258,11 @@ def _run_cli(out, *sets, subprocess_run: bool = False):
 
 
 def test_same_scenario_and_seed_give_identical_outputs_row_for_row(tmp_path):
-    ts_a, ev_a = _run_cli(tmp_path / "a")
-    ts_b, ev_b = _run_cli(tmp_path / "b", subprocess_run=True)
+    # a charged pack and no warm-up: the robot is alive both days (December under the forest
+    # drains a pack warmed up from the default start), so the events are many
+    alive = ("simulation.warmup_days=0", "battery.initial_soc=0.9")
+    ts_a, ev_a = _run_cli(tmp_path / "a", *alive)
+    ts_b, ev_b = _run_cli(tmp_path / "b", *alive, subprocess_run=True)
     assert len(ts_a) == 2 * 1440 and len(ev_a) > 10
     pd.testing.assert_frame_equal(ts_a, ts_b, check_exact=True)
     pd.testing.assert_frame_equal(ev_a, ev_b, check_exact=True)
