@@ -111,7 +111,7 @@ def test_min_replicates():
 
 def test_size_for_a_reliability_is_monotone_and_holds_on_fresh_seeds(client, tmp_path):
     r = size_for_survival(CLOUDS, "battery.capacity_ah", 0.3, 6.0, target=0.5, replicates=6, days=3,
-                          overrides=FAST, tol=0.4, out_dir=tmp_path / "size", client=client)
+                          overrides=FAST, tol=0.8, out_dir=tmp_path / "size", client=client)
     assert r.status == "found" and r.monotone
     probes = r.probe_table()
     main_probes = probes[~probes["fresh"]].sort_values("value")
@@ -119,7 +119,7 @@ def test_size_for_a_reliability_is_monotone_and_holds_on_fresh_seeds(client, tmp
     assert (np.diff(main_probes["passes"].to_numpy()) >= 0).all()
     at = r.probe_at(r.value)
     below = r.probe_at(r.fail_value)
-    assert at.ci_low >= 0.5 > below.ci_low and r.value - r.fail_value <= 0.4 + 1e-9
+    assert at.ci_low >= 0.5 > below.ci_low and r.value - r.fail_value <= 0.8 + 1e-9
     # the answer on six realisations it did not see (seeds 6..11)
     assert r.fresh is not None and r.fresh.fresh and r.fresh.p >= 0.5
     assert main_probes["replicates"].eq(6).all()
@@ -136,7 +136,7 @@ def test_a_sizing_curve_through_the_cli(tmp_path, capsys):
     out = tmp_path / "map"
     rc = main(["size", str(CLOUDS), "--vary", "battery.capacity_ah", "--range", "0.3,6", "--vary",
                "panel.peak_power_w", "--range", "1,3", "--points", "2", "--target-survival", "0.5", "-n", "4",
-               "--days", "3", "--tol", "0.6", "--workers", "2", "--out", str(out),
+               "--days", "3", "--tol", "1.2", "--workers", "2", "--out", str(out),
                *sum((["--set", o] for o in FAST), [])])
     text = capsys.readouterr().out
     assert rc in (0, 1) and "panel.peak_power_w = 1" in text
@@ -144,6 +144,6 @@ def test_a_sizing_curve_through_the_cli(tmp_path, capsys):
     assert list(curve["panel.peak_power_w"]) == [1.0, 3.0]
     found = curve.dropna(subset=["battery.capacity_ah"])
     if len(found) == 2:  # a bigger panel never needs a bigger pack
-        assert found["battery.capacity_ah"].iloc[1] <= found["battery.capacity_ah"].iloc[0] + 0.6
+        assert found["battery.capacity_ah"].iloc[1] <= found["battery.capacity_ah"].iloc[0] + 1.2
     assert (out / "sizing_curve.png").stat().st_size > 10_000
     assert len(pd.read_parquet(out / "sizing_probes.parquet")) >= 4

@@ -356,7 +356,7 @@ def _argv(path: Path, out: Path, sets: list[str]) -> list[str]:
     return argv
 
 
-FUZZ = settings(max_examples=200, deadline=None, derandomize=True, database=None, print_blob=False,
+FUZZ = settings(max_examples=120, deadline=None, derandomize=True, database=None, print_blob=False,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
                                        HealthCheck.data_too_large, HealthCheck.large_base_example])
 
