@@ -12,3 +12,12 @@ def one_line_error(err: str, *needles: str) -> str:
     for n in needles:
         assert n in lines[0], (n, lines[0])
     return lines[0]
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for a child the test interrupts: SIGINT back to its default action. A test
+    process may ignore SIGINT (a pytest-xdist worker does), and a child inherits an ignored signal,
+    so Python would not raise KeyboardInterrupt in it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from raccoonsim.cli import main
-from _util import one_line_error
+from _util import default_sigint, one_line_error
 
 DEFAULT = "scenarios/crystal-cove-28d.yaml"
 
@@ -243,7 +243,8 @@ def test_a_killed_long_run_keeps_the_days_already_simulated(sig, tmp_path):
     partial = tmp_path / "long.partial"
     code = "from raccoonsim.cli import entry; entry()"
     proc = subprocess.Popen([sys.executable, "-c", code, "run", DEFAULT, "--days", "365", "-q", "--no-plot",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 120
         # wait until a few days have been written (a part file per finished day)

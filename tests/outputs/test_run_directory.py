@@ -20,7 +20,7 @@ import pytest
 
 from raccoonsim.cli import main
 from raccoonsim.outputs.writer import RunWriter
-from _util import one_line_error
+from _util import default_sigint, one_line_error
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = str(ROOT / "scenarios" / "crystal-cove-28d.yaml")
@@ -181,7 +181,7 @@ def test_a_second_run_on_the_same_out_is_refused_and_the_first_goes_on(tmp_path,
     partial = tmp_path / "o.partial"
     proc = subprocess.Popen([sys.executable, "-c", "from raccoonsim.cli import entry; entry()", *RUN,
                              "--days", "365", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
